@@ -1,0 +1,1 @@
+"""The companion computer aboard the wall-climbing robot. It never imports sitl."""
