@@ -1,0 +1,267 @@
+"""The robot model the companion computes with (paper-model.md sections 2-5).
+
+Adsorption and seal forces, track normal loads, Wong's track force law and its
+inverse, lateral and turning resistance, the reduced dynamics used by the
+computed-torque controller, and the minimum safe pressure dp_min(psi, gamma).
+
+Everything here runs in the control tick, so it is scalar ``math`` code: numpy's
+per-call overhead (about 1 us per small-array operation) exceeds the arithmetic.
+Signs follow paper-model.md section 1: body x forward, y left; track 1 left
+(y = +B/2), track 2 right; psi from the wall's X axis, psi = 90 deg heads up.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from companion.params import Params
+
+# Largest share of mu F_N the controller asks of a track: Wong's law only reaches
+# mu F_N at infinite slip; 0.95 needs |i| l / K = 20 (i = 0.71 for Table 2).
+TRACTION_USE_MAX = 0.95
+
+
+# --- Wong's track force law -----------------------------------------------------------------
+def wong_ratio(x: float) -> float:
+    """g(x) = 1 - (1 - exp(-x)) / x for x = |i| l / K >= 0: the share of mu F_N a track
+    develops at slip i. g(0) = 0, g ~ x/2 for small x, g -> 1 - 1/x for large x."""
+    if x < 1e-4:
+        return x * (0.5 - x / 6.0)
+    return 1.0 - (1.0 - math.exp(-x)) / x
+
+
+def wong_ratio_inverse(g: float) -> float:
+    """x >= 0 with wong_ratio(x) = g, for 0 <= g < 1 (Newton from an asymptotic guess)."""
+    if g <= 0.0:
+        return 0.0
+    if g >= 1.0:
+        return math.inf
+    # Guess matches both ends: 2g for small g, 1/(1-g) as g -> 1.
+    x = g * (2.0 - g) / (1.0 - g)
+    for _ in range(30):
+        if x < 1e-4:
+            f = x * (0.5 - x / 6.0) - g
+            df = 0.5 - x / 3.0
+        else:
+            e = math.exp(-x)
+            f = 1.0 - (1.0 - e) / x - g
+            df = (1.0 - e - x * e) / (x * x)
+        step = f / df
+        x_new = x - step
+        if x_new <= 0.0:
+            x_new = 0.5 * x
+        if abs(x_new - x) <= 1e-12 * max(1.0, x):
+            return x_new
+        x = x_new
+    return x
+
+
+def track_force(i: float, fn: float, mu: float, l: float, K: float) -> float:
+    """Longitudinal tractive force of a track at slip i (N), Wong's law in sign form:
+    F = sign(i) mu F_N [1 - K/(|i| l) (1 - exp(-|i| l / K))]. Braking (i < 0) mirrors driving."""
+    if fn <= 0.0:
+        return 0.0
+    x = abs(i) * l / K
+    return math.copysign(mu * fn * wong_ratio(x), i)
+
+
+def slip_for_force(force: float, fn: float, mu: float, l: float, K: float) -> tuple[float, bool]:
+    """Inverse of track_force: the slip i that develops ``force``; and whether the force
+    asked had to be limited to TRACTION_USE_MAX mu F_N (saturated)."""
+    if fn <= 0.0:
+        return 0.0, force != 0.0
+    g = abs(force) / (mu * fn)
+    saturated = g > TRACTION_USE_MAX
+    if saturated:
+        g = TRACTION_USE_MAX
+    return math.copysign(wong_ratio_inverse(g) * K / l, force), saturated
+
+
+# --- the model ------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class ReducedDynamics:
+    """M_bar v_dot + C_bar v + F1_bar + F2_bar + G_bar + S_bar = B_bar tau (2x2 and 2-vectors,
+    as nested tuples). S_bar is the seal drag the paper leaves out."""
+    M: tuple[tuple[float, float], tuple[float, float]]
+    C: tuple[tuple[float, float], tuple[float, float]]
+    F1: tuple[float, float]
+    F2: tuple[float, float]
+    G: tuple[float, float]
+    S: tuple[float, float]
+    B: tuple[tuple[float, float], tuple[float, float]]
+
+
+class RobotModel:
+    """The paper's model of the robot on its wall, for one parameter set."""
+
+    def __init__(self, p: Params) -> None:
+        self.p = p
+        self.m, self.Iz, self.l, self.B, self.H = p.m, p.Iz, p.l, p.B, p.H
+        self.r, self.K = p.r, p.K_shear
+        self.mu, self.mu_f, self.mu_t = p.mu, p.mu_f, p.mu_t
+        self.mu_delta, self.mu_delta_t = p.mu_delta, p.mu_delta_t
+        self.G, self.Ap, self.k_s = p.G, p.Ap, p.k_s
+        self.gamma = p.gamma
+        self.cos_g, self.sin_g = math.cos(self.gamma), math.sin(self.gamma)
+        self.s0_reg = p.s0_reg_rps
+        # Mean distance of the seal's centre line (a rectangle (l1 + d) x (l2 + d)) from the
+        # centre: the lever arm of the seal's friction when the robot turns in place.
+        self.seal_radius = _rect_mean_radius(p.l1 + p.d, p.l2 + p.d)
+
+    # --- adsorption (section 2) ------------------------------------------------------------
+    def chamber_force(self, dp: float) -> float:
+        """Fp = dp Ap (N)."""
+        return dp * self.Ap
+
+    def seal_force(self, dp: float) -> float:
+        """F_delta = Fp / k_s, the seal edge's share, carried by the seal (F_Nq) (N)."""
+        return dp * self.Ap / self.k_s
+
+    def adsorption(self, dp: float) -> float:
+        """Total adsorption P = Fp + F_delta (N)."""
+        return self.chamber_force(dp) + self.seal_force(dp)
+
+    def normal_loads(self, dp: float, psi: float, gamma: float | None = None) -> tuple[float, float]:
+        """(F_N1, F_N2): wall reaction on the left and right track (N). Negative: lifts off.
+        The in-plane gravity at height H tips the robot about its lower track."""
+        cg, sg = (self.cos_g, self.sin_g) if gamma is None else (math.cos(gamma), math.sin(gamma))
+        half = 0.5 * (dp * self.Ap - self.G * sg)
+        tip = self.G * self.H * cg * math.cos(psi) / self.B
+        return half - tip, half + tip
+
+    # --- track-wall interaction (section 3) -------------------------------------------------
+    def track_force(self, i: float, fn: float) -> float:
+        return track_force(i, fn, self.mu, self.l, self.K)
+
+    def slip_for_force(self, force: float, fn: float) -> tuple[float, bool]:
+        return slip_for_force(force, fn, self.mu, self.l, self.K)
+
+    def rolling_resistance(self, fn: float) -> float:
+        """R_k = mu_f F_Nk (N), against the motion."""
+        return self.mu_f * max(fn, 0.0)
+
+    def lateral_resistance(self, s0: float, psi_dot: float, fn_sum: float) -> float:
+        """F_y = -2 sign(psi_dot) mu_t s0 (F_N1 + F_N2) / l (N), lateral force of the tracks
+        with the centre of rotation shifted to x = -s0."""
+        return -2.0 * _sign(psi_dot) * self.mu_t * s0 * fn_sum / self.l
+
+    def turning_resistance(self, s0: float, psi_dot: float, fn_sum: float) -> float:
+        """M_r = sign(psi_dot) mu_t (F_N1 + F_N2)(l^2/4 - s0^2) / l (N m)."""
+        return _sign(psi_dot) * self.mu_t * fn_sum * (0.25 * self.l ** 2 - s0 * s0) / self.l
+
+    def s0_balance(self, psi: float, v: float, psi_dot: float, fn_sum: float) -> float:
+        """Shift s0 (m) at which the tracks' lateral friction balances the in-plane gravity's
+        lateral part and the centripetal force: F_y = G cos(gamma) cos(psi) + m v psi_dot.
+        Regularised: sign(psi_dot) -> tanh(psi_dot / s0_reg), so s0 -> 0 when not turning
+        (static friction then holds the robot sideways) and s0_dot stays bounded."""
+        if fn_sum <= 0.0:
+            return 0.0
+        f_need = self.G * self.cos_g * math.cos(psi) + self.m * v * psi_dot
+        s0 = -f_need * self.l * math.tanh(psi_dot / self.s0_reg) / (2.0 * self.mu_t * fn_sum)
+        lim = 0.5 * self.l
+        return lim if s0 > lim else -lim if s0 < -lim else s0
+
+    def seal_drag(self, dp: float, v: float, psi_dot: float) -> tuple[float, float]:
+        """(D_x, M_seal): the seal's longitudinal drag (N) and yaw moment (N m), both against
+        the motion. The seal slides in translation and rotation at once, so its Coulomb
+        friction is shared between them by the ring's slip direction (a smooth friction
+        ellipse with the ring's mean radius; the plant integrates the ring exactly)."""
+        fnq = self.seal_force(dp)
+        w = self.seal_radius * psi_dot
+        norm = math.sqrt(v * v + w * w + 1e-6)  # 1 mm/s regularisation
+        return self.mu_delta * fnq * v / norm, self.mu_delta_t * fnq * self.seal_radius * w / norm
+
+    def reduced_dynamics(self, psi: float, v: float, psi_dot: float, s0: float, s0_dot: float,
+                         dp: float) -> ReducedDynamics:
+        """The reduced model of eq. 18-23 with q_dot = J(q) [v, psi_dot]."""
+        m = self.m
+        fn1, fn2 = self.normal_loads(dp, psi)
+        fn_sum = max(fn1, 0.0) + max(fn2, 0.0)
+        reg = math.tanh(psi_dot / self.s0_reg)
+        fy = -2.0 * reg * self.mu_t * s0 * fn_sum / self.l
+        mr = reg * self.mu_t * fn_sum * (0.25 * self.l ** 2 - s0 * s0) / self.l
+        hb = 0.5 * self.B
+        # Each track's rolling resistance opposes that track's own speed (smoothly, 1 mm/s).
+        r1 = self.rolling_resistance(fn1) * math.tanh((v - hb * psi_dot) / 1e-3)
+        r2 = self.rolling_resistance(fn2) * math.tanh((v + hb * psi_dot) / 1e-3)
+        dx, mseal = self.seal_drag(dp, v, psi_dot)
+        gc = self.G * self.cos_g
+        return ReducedDynamics(
+            M=((m, 0.0), (0.0, m * s0 * s0 + self.Iz)),
+            C=((0.0, -m * s0 * psi_dot), (m * s0 * psi_dot, m * s0 * s0_dot)),
+            F1=(0.0, mr - s0 * fy),
+            F2=(r1 + r2, (r2 - r1) * hb),
+            G=(gc * math.sin(psi), s0 * gc * math.cos(psi)),
+            S=(dx, mseal),
+            B=((1.0, 1.0), (-hb, hb)),
+        )
+
+    # --- minimum safe pressure (section 5, eq. 35) ------------------------------------------
+    def dp_min_conditions(self, psi: float, gamma: float | None = None, a: float | None = None,
+                          form: str | None = None) -> dict[str, float]:
+        """Each condition of eq. 35 (Pa) at heading psi, inclination gamma (rad) and
+        longitudinal acceleration a (m/s^2, default a_max_g g). ``form`` 'summed' (paper)
+        or 'per_track' for the traction and braking conditions."""
+        p = self.p
+        gamma = self.gamma if gamma is None else gamma
+        a = p.a_max_g * p.g if a is None else a
+        form = p.dp_min_form if form is None else form
+        G, Ap, ks, H, B, l, m = self.G, self.Ap, self.k_s, self.H, self.B, self.l, self.m
+        mu, mu_f, mu_t, mud, mudt = self.mu, self.mu_f, self.mu_t, self.mu_delta, self.mu_delta_t
+        cg, sg = math.cos(gamma), math.sin(gamma)
+        cp, sp = math.cos(psi), math.sin(psi)
+        n = p.n_support
+        tip_lat = 2.0 * G * H * cg * abs(cp) / B
+        out = {
+            "slip": (G * cg + mu * G * sg) / ((mu + mud / ks) * Ap),
+            "tipping": (G * sg + tip_lat + 6.0 * (n - 1) / ((n + 1) * l) * G * H * cg * abs(sp)) / Ap,
+            "steering": (G * cg * abs(cp) + mu_t * G * sg) / ((mu_t + mudt / ks) * Ap),
+        }
+        if form == "summed":
+            out["traction"] = (m * a + G * cg * sp + (mu - mu_f) * G * sg) / ((mu - mu_f - mud / ks) * Ap)
+            out["braking"] = (m * a - G * cg * sp + (mu + mu_f) * G * sg) / ((mu + mu_f + mud / ks) * Ap)
+        else:
+            # Straight motion: the yaw balance F1 - R1 = F2 - R2 leaves the lighter track
+            # (2 F_N,light = Fp - X, X = G sin(gamma) + 2 G H cos(gamma) |cos psi| / B) with
+            # (ma + G cos(gamma) sin(psi) + seal drag) / 2 + R_light, so
+            # (mu - mu_f)(Fp - X) >= ma + G cos(gamma) sin(psi) + mu_delta Fp / k_s; braking mirrors.
+            x = G * sg + tip_lat
+            out["traction"] = (m * a + G * cg * sp + (mu - mu_f) * x) / ((mu - mu_f - mud / ks) * Ap)
+            out["braking"] = (m * a - G * cg * sp + (mu + mu_f) * x) / ((mu + mu_f + mud / ks) * Ap)
+        return out
+
+    def dp_min(self, psi: float, gamma: float | None = None, a: float | None = None,
+               form: str | None = None) -> float:
+        """Minimum safe pressure difference dp_min(psi, gamma) of eq. 35 (Pa)."""
+        return max(self.dp_min_conditions(psi, gamma, a, form).values())
+
+    def dp_static(self, psi: float, gamma: float | None = None) -> float:
+        """The conditions that hold whatever the tracks do: no slip, no tipping, steering (Pa)."""
+        c = self.dp_min_conditions(psi, gamma, 0.0, "summed")
+        return max(c["slip"], c["tipping"], c["steering"])
+
+    def dp_for_track_forces(self, f1: float, f2: float, psi: float, reserve_n: float = 0.0) -> float:
+        """Pressure (Pa) at which each track can deliver the force asked of it plus a reserve
+        within mu F_Nk: F_Nk(dp) >= (|F_k| + reserve) / mu, with F_Nk of normal_loads()."""
+        tip = self.G * self.H * self.cos_g * math.cos(psi) / self.B
+        need1 = (abs(f1) + reserve_n) / self.mu + tip  # F_N1 = half - tip
+        need2 = (abs(f2) + reserve_n) / self.mu - tip
+        half = max(need1, need2)
+        return (2.0 * half + self.G * self.sin_g) / self.Ap
+
+
+def _sign(x: float) -> float:
+    return 1.0 if x > 0.0 else -1.0 if x < 0.0 else 0.0
+
+
+def _rect_mean_radius(a: float, b: float, n: int = 400) -> float:
+    """Mean distance from the centre of the perimeter of an a x b rectangle (numerical)."""
+    total = 0.0
+    length = 0.0
+    for side_len, half_other, along in ((a, b / 2, True), (b, a / 2, False)):
+        for k in range(n):
+            s = -side_len / 2 + (k + 0.5) * side_len / n
+            total += 2.0 * math.hypot(s, half_other) * side_len / n
+        length += 2.0 * side_len
+    return total / length
