@@ -605,11 +605,18 @@ def lookup_surface(rb: RuleBase, n: int = DEFAULT_GRID, interp: str = "triangles
 _TWO_PI = 2.0 * math.pi
 
 
+def _wrap(a: float) -> float:
+    if math.isinf(a):
+        raise ValueError("fuzzy gain scheduler: e_psi is infinite")
+    return math.remainder(a, _TWO_PI)
+
+
 class GainScheduler:
     """Scheduled gains Ky (1/m^2), Kpsi (1/m), Kp (1/s) from ey (m) and e_psi (rad).
 
     ``rules`` is a RuleBase, a rule base name or path; default ``params.fuzzy_rules``.
-    e_psi is wrapped to [-pi, pi] before normalising; NaN inputs raise ValueError.
+    e_psi is wrapped to [-pi, pi] before normalising; ey beyond its range saturates (also
+    +-inf); NaN inputs and an infinite e_psi raise ValueError.
     """
 
     def __init__(self, params, rules: RuleBase | str | Path | None = None,
@@ -632,20 +639,20 @@ class GainScheduler:
     def normalise(self, ey_m: float, epsi_rad: float) -> tuple[float, float]:
         """Normalised, saturated inputs in [-1, 1]."""
         if epsi_rad > math.pi or epsi_rad < -math.pi:
-            epsi_rad = math.remainder(epsi_rad, _TWO_PI)
+            epsi_rad = _wrap(epsi_rad)
         x, y = ey_m * self._inv_ey, epsi_rad * self._inv_epsi
         return min(1.0, max(-1.0, x)), min(1.0, max(-1.0, y))
 
     def levels(self, ey_m: float, epsi_rad: float) -> tuple[float, float, float]:
         """(K'y, K'psi, K'p) in [0, 1]."""
         if epsi_rad > math.pi or epsi_rad < -math.pi:
-            epsi_rad = math.remainder(epsi_rad, _TWO_PI)
+            epsi_rad = _wrap(epsi_rad)
         return self._lv(ey_m * self._inv_ey, epsi_rad * self._inv_epsi)
 
     def gains(self, ey_m: float, epsi_rad: float) -> tuple[float, float, float]:
         """(Ky, Kpsi, Kp) = (K_max - K_min) K' + K_min, in physical units."""
         if epsi_rad > math.pi or epsi_rad < -math.pi:
-            epsi_rad = math.remainder(epsi_rad, _TWO_PI)
+            epsi_rad = _wrap(epsi_rad)
         return self._gk(ey_m * self._inv_ey, epsi_rad * self._inv_epsi)
 
     def reference_gains(self, ey_m: float, epsi_rad: float) -> tuple[float, float, float]:
