@@ -333,7 +333,7 @@ def _centroid(agg: np.ndarray) -> np.ndarray:
     return moment.sum(axis=-1) / area.sum(axis=-1)
 
 
-def reference_levels(rb: RuleBase, ey_norm, epsi_norm, chunk: int = 2048) -> np.ndarray:
+def reference_levels(rb: RuleBase, ey_norm, epsi_norm, chunk: int = 64) -> np.ndarray:
     """Mamdani K'y, K'psi, K'p at normalised inputs (scalars or arrays, broadcast together).
 
     Returns an array of shape broadcast_shape + (3,). Inputs are saturated to [-1, 1].
