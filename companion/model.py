@@ -162,15 +162,18 @@ class RobotModel:
         lim = 0.5 * self.l
         return lim if s0 > lim else -lim if s0 < -lim else s0
 
-    def seal_drag(self, dp: float, v: float, psi_dot: float) -> tuple[float, float]:
-        """(D_x, M_seal): the seal's longitudinal drag (N) and yaw moment (N m), both against
-        the motion. The seal slides in translation and rotation at once, so its Coulomb
-        friction is shared between them by the ring's slip direction (a smooth friction
-        ellipse with the ring's mean radius; the plant integrates the ring exactly)."""
+    def seal_drag(self, dp: float, v: float, psi_dot: float, vy: float = 0.0) -> tuple[float, float, float]:
+        """(D_x, D_y, M_seal): the seal's longitudinal and lateral drag (N) and its yaw moment
+        (N m), all against the motion. The seal slides in translation (v, vy) and rotation at
+        once, so its Coulomb friction is shared between them by the ring's slip direction (a
+        smooth friction ellipse with the ring's mean radius; the plant integrates the ring
+        exactly)."""
         fnq = self.seal_force(dp)
         w = self.seal_radius * psi_dot
-        norm = math.sqrt(v * v + w * w + 1e-6)  # 1 mm/s regularisation
-        return self.mu_delta * fnq * v / norm, self.mu_delta_t * fnq * self.seal_radius * w / norm
+        norm = math.sqrt(v * v + vy * vy + w * w + 1e-6)  # 1 mm/s regularisation
+        k = fnq / norm
+        return (self.mu_delta * k * v, self.mu_delta_t * k * vy,
+                self.mu_delta_t * k * self.seal_radius * w)
 
     def reduced_dynamics(self, psi: float, v: float, psi_dot: float, s0: float, s0_dot: float,
                          dp: float) -> ReducedDynamics:
@@ -185,7 +188,8 @@ class RobotModel:
         # Each track's rolling resistance opposes that track's own speed (smoothly, 1 mm/s).
         r1 = self.rolling_resistance(fn1) * math.tanh((v - hb * psi_dot) / 1e-3)
         r2 = self.rolling_resistance(fn2) * math.tanh((v + hb * psi_dot) / 1e-3)
-        dx, mseal = self.seal_drag(dp, v, psi_dot)
+        # The centre slides sideways at vy = s0 psi_dot (the constraint of J(q)).
+        dx, dy, mseal = self.seal_drag(dp, v, psi_dot, s0 * psi_dot)
         gc = self.G * self.cos_g
         return ReducedDynamics(
             M=((m, 0.0), (0.0, m * s0 * s0 + self.Iz)),
@@ -193,7 +197,7 @@ class RobotModel:
             F1=(0.0, mr - s0 * fy),
             F2=(r1 + r2, (r2 - r1) * hb),
             G=(gc * math.sin(psi), s0 * gc * math.cos(psi)),
-            S=(dx, mseal),
+            S=(dx, s0 * dy + mseal),
             B=((1.0, 1.0), (-hb, hb)),
         )
 

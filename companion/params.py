@@ -108,6 +108,11 @@ SPECS: tuple[ParamSpec, ...] = (
     _p("mu_t", 0.388, "-", 0.01, 2.0, "wall", "Track-wall lateral friction coefficient. T2."),
     _p("mu_delta_t", 0.224, "-", 0.0, 2.0, "wall", "Seal-wall lateral friction coefficient. T2."),
     _p("K_shear", 0.01, "m", 1e-4, 0.5, "wall", "Shear deformation modulus of Wong's track law. T2."),
+    _p("K_shear_lat", 0.001, "m", 1e-5, 0.5, "wall",
+       "Lateral shear deformation modulus (plant only). The paper treats lateral resistance as "
+       "Coulomb friction (its F_y and M_r); Wong's theory with K_shear sideways makes a robot "
+       "heading sideways on a vertical wall crab about 5 deg under its weight. Chosen: 1 mm, "
+       "near-Coulomb (crab about 0.5 deg); set it to K_shear for Wong's isotropic reading."),
     # --- safety analysis (section 2.3, 3.1) ------------------------------------------
     _p("Ks", 2.0, "-", 1.0, 10.0, "safety", "Pressure safety factor: set-point = Ks dp_min. T2."),
     _p("a_max_g", 0.24, "g", 0.0, 2.0, "safety",
@@ -190,6 +195,11 @@ SPECS: tuple[ParamSpec, ...] = (
     _p("slip_eps_mps", 0.001, "m/s", 1e-6, 0.1, "sim",
        "Velocity regularisation of the plant's Coulomb friction; sets the creep of a parked robot."),
     _p("seed", 1, "-", 0, 2**31 - 1, "sim", "Random seed of a run."),
+    _p("log_rate_hz", 50.0, "Hz", 1.0, 1000.0, "sim",
+       "Rate of the numeric series in a run's MCAP log (events are logged when they happen). "
+       "Chosen: 50 Hz resolves the sprocket loop's 50 ms lag; logging costs time per message."),
+    _p("estimator", "truth", "-", None, None, "sim",
+       "What the controllers see: 'truth' hands them the plant's true state.", ("truth",)),
 )
 
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in SPECS}
@@ -217,6 +227,9 @@ class Params:
 
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError("Params are immutable: use replace()")
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError("Params are immutable")
 
     def replace(self, **overrides: Any) -> "Params":
         return Params(**{**self.as_dict(), **overrides})
@@ -296,7 +309,9 @@ class Params:
             if not sep or not name:
                 raise ValueError(f"--set {a!r}: expected name=value")
             spec = _spec(name)
-            over[name] = value.strip() if spec.choices else value
+            value = value.strip()
+            # A choice may be given by name or by index (as MAVLink parameters carry it).
+            over[name] = int(value) if spec.choices and value.isdigit() else value
         return self.replace(**over)
 
 

@@ -408,23 +408,20 @@ def test_seal_drag_limits(geo):
     dp = 3000.0
     fnq = 3000.0 * 0.01236                       # 37.08 N
     # Pure translation: full mu_delta F_Nq against the motion (1 mm/s regularisation).
-    dx, ms = geo.seal_drag(dp, 0.05, 0.0)
-    assert dx == pytest.approx(0.28 * 37.08, rel=1e-3) and ms == 0.0
+    dx, dy, ms = geo.seal_drag(dp, 0.05, 0.0)
+    assert dx == pytest.approx(0.28 * 37.08, rel=1e-3) and ms == 0.0 and dy == 0.0
     assert geo.seal_drag(dp, -0.05, 0.0)[0] == pytest.approx(-0.28 * 37.08, rel=1e-3)
     # Pure rotation: mu_delta_t F_Nq times the ring's mean radius.
     R = geo.seal_radius
-    dx, ms = geo.seal_drag(dp, 0.0, 1.0)
-    assert dx == 0.0
+    dx, dy, ms = geo.seal_drag(dp, 0.0, 1.0)
+    assert dx == 0.0 and dy == 0.0
     assert ms == pytest.approx(0.224 * fnq * R, rel=1e-3)
-    assert geo.seal_drag(dp, 0.0, -1.0)[1] == -ms
+    assert geo.seal_drag(dp, 0.0, -1.0)[2] == -ms
+    # Pure sideways slide: full mu_delta_t F_Nq against it.
+    assert geo.seal_drag(dp, 0.0, 0.0, 0.05)[1] == pytest.approx(0.224 * 37.08, rel=1e-3)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "paper-model section 4 asks for S_bar[1] = -s0 D_y - M_seal: with vy = s0 psi_dot the seal "
-    "also slides sideways and its lateral friction D_y acts through the lever s0. model.seal_drag "
-    "ignores s0 (and vy) entirely, so S_bar[1] does not change with s0. A ring integral "
-    "(isotropic mu_delta_t) at v = 0, psi_dot = 0.2, dp = 3312 Pa gives 1.275 N m at s0 = -0.085 m "
-    "vs 1.136 at s0 = 0; the model gives 1.135 for both."))
+# paper-model section 4: S_bar[1] = s0 D_y + M_seal, the seal's lateral friction acting through s0.
 def test_seal_moment_depends_on_s0(geo):
     s_centre = geo.reduced_dynamics(0.0, 0.0, 0.2, 0.0, 0.0, 3312.0).S[1]
     s_shift = geo.reduced_dynamics(0.0, 0.0, 0.2, -0.085, 0.0, 3312.0).S[1]
@@ -511,7 +508,8 @@ def test_reduced_dynamics_projects_world_newton(geo):
     mr = reg * 0.388 * (fn1 + fn2) * (0.28 ** 2 / 4 - s0 ** 2) / 0.28
     R1 = 0.0263 * fn1 * math.tanh((v - 0.15 * pd) / 1e-3)
     R2 = 0.0263 * fn2 * math.tanh((v + 0.15 * pd) / 1e-3)
-    dx, mseal = geo.seal_drag(DP, v, pd)
+    dx, dy, mseal = geo.seal_drag(DP, v, pd, s0 * pd)
+    fy = fy - dy  # the seal's lateral friction joins the tracks' lateral force
     c, s = math.cos(psi), math.sin(psi)
     fx_body = tau[0] + tau[1] - R1 - R2 - dx
     mz = 0.15 * (tau[1] - R2 - tau[0] + R1) - mr - mseal

@@ -198,10 +198,6 @@ def test_params_immutable():
     assert p.m == 2.73
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "Params overrides __setattr__ but not __delattr__: 'del p.m' succeeds on the slot and "
-    "leaves an instance without 'm' (AttributeError on the next read). Expected: AttributeError "
-    "on delete, like assignment."))
 def test_params_attributes_cannot_be_deleted():
     p = Params()
     with pytest.raises(AttributeError):
