@@ -1,0 +1,31 @@
+# Two entry points for a newcomer (see README.md): `make demo` and `make test`.
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV ?= .venv
+BIN := $(VENV)/bin
+
+.PHONY: demo test bench report setup clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+setup: $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e '.[sitl,test]'
+
+# The main job: a SITL run of the paper's straight line, end to end, with its MCAP log.
+demo: setup
+	$(BIN)/sitl run paper_straight
+
+test: setup
+	$(BIN)/python -m pytest -n 2 tests
+
+bench: setup
+	$(BIN)/python bench/bench_closed_loop.py
+	$(BIN)/python bench/bench_plant.py
+	$(BIN)/python bench/bench_fuzzy.py
+
+report: setup
+	$(BIN)/sitl report --out docs/reproduction.md
+
+clean:
+	rm -rf $(VENV) runs build *.egg-info

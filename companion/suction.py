@@ -1,0 +1,83 @@
+"""The negative-pressure controller (paper 3.1, eq. 36-37) and its set-point.
+
+Set-point, 'paper': p_sp = Ks dp_min(psi_est, gamma), the worst-case acceleration a_max
+assumed at every instant. 'traction' (ours): p_sp = max(dp_min(psi_est, gamma),
+Ks * max(static conditions, pressure the tracks need for the forces the trajectory
+controller asks for now plus a reserve)). It never goes below the paper's unmultiplied
+minimum, and keeps the safety factor on what is needed now rather than on a_max.
+
+Fan speed: n = fan_ff sqrt(p_sp / k_fan) + Kpf e + Kif int e + Kdf de/dt, e = p_sp - dp.
+The paper's feed-forward Kf p_psi is linear; a centrifugal fan's static pressure grows
+with n^2, so the feed-forward inverts that. Integration stops while the command is at a
+limit (anti-windup) and the command is rate limited. A falling set-point is rate limited;
+a rising one passes at once.
+"""
+
+from __future__ import annotations
+
+import math
+
+from companion.messages import FanCommand, TrackCommand
+from companion.model import RobotModel
+from companion.params import Params
+
+
+class SuctionController:
+    def __init__(self, p: Params, model: RobotModel | None = None) -> None:
+        self.p = p
+        self.model = model or RobotModel(p)
+        self._int = 0.0
+        self._e_prev: float | None = None
+        self._t_prev: float | None = None
+        self._sp: float | None = None
+        self._n_cmd: float | None = None
+
+    def reset(self) -> None:
+        self._int, self._e_prev, self._t_prev, self._sp, self._n_cmd = 0.0, None, None, None, None
+
+    def setpoint(self, psi: float, track: TrackCommand | None = None, accel_demand: float = 0.0) -> tuple[float, float]:
+        """(set-point, dp_min) in Pa for heading psi (rad)."""
+        p, mdl = self.p, self.model
+        dp_min = mdl.dp_min(psi)
+        if p.pressure_setpoint == "paper":
+            return p.Ks * dp_min, dp_min
+        static = mdl.dp_static(psi)
+        reserve_n = 0.5 * p.m * p.traction_a_min_g * p.g
+        need = static
+        if track is not None and math.isfinite(track.force1_n) and math.isfinite(track.force2_n):
+            need = max(need, mdl.dp_for_track_forces(track.force1_n, track.force2_n, psi, reserve_n))
+        else:
+            # A controller without a force model (PID): cover the acceleration it asks for.
+            a = min(abs(accel_demand) + p.traction_a_min_g * p.g, p.a_max_g * p.g)
+            need = max(need, mdl.dp_min(psi, a=a))
+        return max(dp_min, p.Ks * need), dp_min
+
+    def initial_fan_rpm(self, setpoint_pa: float) -> float:
+        return min(math.sqrt(max(setpoint_pa, 0.0) / self.p.fan_k_pa_per_rpm2), self.p.fan_max_rpm)
+
+    def update(self, t_s: float, psi: float, dp_meas_pa: float, track: TrackCommand | None = None,
+               accel_demand: float = 0.0) -> FanCommand:
+        p = self.p
+        dt = 1.0 / p.ctrl_rate_hz if self._t_prev is None else min(max(t_s - self._t_prev, 1e-4), 0.1)
+        self._t_prev = t_s
+        sp_raw, dp_min = self.setpoint(psi, track, accel_demand)
+        if self._sp is None or sp_raw >= self._sp:
+            sp = sp_raw
+        else:
+            sp = max(sp_raw, self._sp - p.setpoint_rate_limit_pa_s * dt)
+        self._sp = sp
+
+        e = sp - dp_meas_pa
+        de = 0.0 if self._e_prev is None else (e - self._e_prev) / dt
+        self._e_prev = e
+        n_ff = p.fan_ff * math.sqrt(max(sp, 0.0) / p.fan_k_pa_per_rpm2)
+        n_unint = n_ff + p.fan_Kpf * e + p.fan_Kdf * de
+        n_try = n_unint + p.fan_Kif * (self._int + e * dt)
+        if 0.0 < n_try < p.fan_max_rpm or (n_try >= p.fan_max_rpm and e < 0) or (n_try <= 0 and e > 0):
+            self._int += e * dt
+        n = min(max(n_unint + p.fan_Kif * self._int, 0.0), p.fan_max_rpm)
+        if self._n_cmd is not None:
+            step = p.fan_rate_limit_rpm_s * dt
+            n = min(max(n, self._n_cmd - step), self._n_cmd + step)
+        self._n_cmd = n
+        return FanCommand(t_s, n, sp, dp_min)

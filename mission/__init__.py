@@ -1,0 +1,1 @@
+"""Missions: items, plan files, the MAVLink mission protocol, and the reference trajectory a mission becomes."""

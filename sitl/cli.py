@@ -1,0 +1,160 @@
+"""`sitl`: run the wall-climbing robot in simulation.
+
+    sitl list                                  shipped scenarios
+    sitl run SCENARIO [--controller flct|pid] [--set name=value ...] [--json] [--mcap PATH]
+    sitl compare SCENARIO... [--set ...] [--json]   FLCT and PID side by side
+    sitl params                                the parameter table (name, default, unit, range)
+    sitl report [--out docs/reproduction.md]   the reproduction report of the paper's scenarios
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from companion.params import Params, describe_table
+
+DEFAULT_LOG_DIR = Path("runs")
+
+# Metrics shown in the table, with their format.
+TABLE_ROWS = (
+    ("completed", "{}"), ("converged", "{}"), ("settling_time_s", "{:.2f}"), ("overshoot_m", "{:.4f}"),
+    ("lateral_rms_m", "{:.5f}"), ("lateral_max_m", "{:.5f}"), ("heading_rms_deg", "{:.3f}"),
+    ("min_pressure_margin_pa", "{:.0f}"), ("mean_pressure_pa", "{:.0f}"), ("fan_effort", "{:.4f}"),
+    ("saturated_share", "{:.3f}"), ("sim_time_s", "{:.1f}"), ("wall_time_s", "{:.2f}"), ("speedup", "{:.0f}"),
+)
+
+
+def _fmt(v, fmt: str) -> str:
+    if v is None:
+        return "-"
+    try:
+        return fmt.format(v)
+    except (ValueError, TypeError):
+        return str(v)
+
+
+def format_table(results: list[dict]) -> str:
+    heads = [f"{r['scenario']}/{r['controller']}" for r in results]
+    w0 = max(len(k) for k, _ in TABLE_ROWS)
+    widths = [max(len(h), 10) for h in heads]
+    lines = [" " * w0 + "  " + "  ".join(h.rjust(w) for h, w in zip(heads, widths))]
+    for key, fmt in TABLE_ROWS:
+        cells = [_fmt(r.get(key), fmt).rjust(w) for r, w in zip(results, widths)]
+        lines.append(key.ljust(w0) + "  " + "  ".join(cells))
+    return "\n".join(lines)
+
+
+def _params_for(scn, args, controller: str | None) -> Params:
+    base = Params.from_toml(args.params) if getattr(args, "params", None) else None
+    p = scn.make_params(base)
+    if controller:
+        p = p.replace(controller=controller)
+    return p.with_assignments(args.set or [])
+
+
+def _run_one(scn, p: Params, mcap: str | None):
+    from sitl.runner import run
+    return run(scn, p, mcap_path=mcap, keep_series=False)
+
+
+def cmd_run(args) -> int:
+    from sitl import scenario
+    scn = scenario.load(args.scenario)
+    p = _params_for(scn, args, args.controller)
+    mcap = None if args.no_log else (args.mcap or str(DEFAULT_LOG_DIR / f"{scn.name}-{p.controller}.mcap"))
+    res = _run_one(scn, p, mcap)
+    m = dict(res.metrics, log=res.log_path)
+    if args.json:
+        print(json.dumps(m, indent=2))
+    else:
+        print(format_table([m]))
+        for te, name, level in res.events:
+            print(f"event at {te:.2f} s: {name}")
+        if res.log_path:
+            print(f"log: {res.log_path}")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from sitl import scenario
+    results = []
+    for name in args.scenarios:
+        scn = scenario.load(name)
+        for ctrl in ("flct", "pid"):
+            p = _params_for(scn, args, ctrl)
+            mcap = None if args.no_log else str(DEFAULT_LOG_DIR / f"{scn.name}-{ctrl}.mcap")
+            results.append(dict(_run_one(scn, p, mcap).metrics, log=mcap))
+    if args.json:
+        print(json.dumps(results, indent=2))
+    else:
+        print(format_table(results))
+    return 0
+
+
+def cmd_list(args) -> int:
+    from sitl import scenario
+    for name in scenario.shipped():
+        s = scenario.load(name)
+        print(f"{name:28s} {s.duration_s:6.1f} s  {s.description}")
+    return 0
+
+
+def cmd_params(args) -> int:
+    print(describe_table())
+    return 0
+
+
+def cmd_report(args) -> int:
+    from sitl.report import write_report
+    path = write_report(Path(args.out))
+    print(f"report: {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="sitl", description="Simulate the tracked wall-climbing robot "
+                                 "(Zhang et al., Sensors 2024) in closed loop.",
+                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    def common(sp):
+        sp.add_argument("--set", action="append", metavar="NAME=VALUE",
+                        help="override a parameter (repeatable); `sitl params` lists them")
+        sp.add_argument("--params", metavar="FILE.toml", help="parameter overrides from a TOML file")
+        sp.add_argument("--json", action="store_true", help="print metrics as JSON")
+        sp.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
+
+    r = sub.add_parser("run", help="run one scenario")
+    r.add_argument("scenario", help="a shipped scenario name (`sitl list`) or a .toml file")
+    r.add_argument("--controller", choices=("flct", "pid"), help="trajectory controller (default flct)")
+    r.add_argument("--mcap", metavar="PATH", help=f"log file (default {DEFAULT_LOG_DIR}/SCENARIO-CONTROLLER.mcap)")
+    common(r)
+    r.set_defaults(func=cmd_run)
+
+    c = sub.add_parser("compare", help="run FLCT and PID on each scenario, side by side")
+    c.add_argument("scenarios", nargs="+")
+    common(c)
+    c.set_defaults(func=cmd_compare)
+
+    sub.add_parser("list", help="list shipped scenarios").set_defaults(func=cmd_list)
+    sub.add_parser("params", help="print the parameter table").set_defaults(func=cmd_params)
+    rp = sub.add_parser("report", help="write the reproduction report")
+    rp.add_argument("--out", default="docs/reproduction.md")
+    rp.set_defaults(func=cmd_report)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ValueError as e:
+        print(f"sitl: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

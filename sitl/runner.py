@@ -1,0 +1,148 @@
+"""The in-process closed-loop runner: plant and controllers stepped in lockstep.
+
+The plant integrates at plant_rate_hz (1 kHz); the trajectory and suction controllers
+run every 1/ctrl_rate_hz (100 Hz) on what they are given (the true state here; the
+estimator's output once sensors are in the loop), and their commands are held over the
+plant steps between ticks (zero-order hold, as a real motor driver holds its set-point).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from companion.mcaplog import McapLog
+from companion.messages import Health, StateEstimate
+from companion.model import RobotModel
+from companion.params import Params
+from companion.suction import SuctionController
+from companion.trajectory import make_controller, tracking_errors
+from sitl.metrics import pressure_metrics, tracking_metrics
+from sitl.plant import Plant
+from sitl.scenario import Scenario
+
+TRUTH_FIELDS = ("x_m", "y_m", "psi_rad", "vx_mps", "vy_mps", "psi_dot_rps", "omega1_rps",
+                "omega2_rps", "fan_rpm", "dp_pa", "fn1_n", "fn2_n")
+REF_FIELDS = ("x_m", "y_m", "psi_rad", "v_mps", "psi_dot_rps")
+ERR_FIELDS = ("ex_m", "ey_m", "epsi_rad", "Ky", "Kpsi", "Kp")
+CMD_FIELDS = ("omega1_cmd_rps", "omega2_cmd_rps", "force1_n", "force2_n", "saturated", "fan_cmd_rpm")
+PRESSURE_FIELDS = ("dp_pa", "setpoint_pa", "dp_min_pa", "margin_pa")
+
+
+@dataclass
+class RunResult:
+    metrics: dict[str, Any]
+    series: dict[str, np.ndarray] = field(repr=False)
+    events: list[tuple[float, str, str]]
+    log_path: str | None = None
+
+
+def truth_estimate(tr) -> StateEstimate:
+    """What a perfect estimator would say: the plant's true pose and twist."""
+    return StateEstimate(tr.t_s, tr.x_m, tr.y_m, tr.psi_rad, tr.vx_mps, tr.psi_dot_rps, Health.OK)
+
+
+def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Path | None = None,
+        keep_series: bool = True) -> RunResult:
+    """Run one scenario to its end (or to the first event that ends a real run)."""
+    p = params if params is not None else scenario.make_params()
+    model = RobotModel(p)
+    ctrl = make_controller(p, model)
+    suction = SuctionController(p, model)
+    ctrl_dt = 1.0 / p.ctrl_rate_hz
+    substeps = max(1, int(round(p.plant_rate_hz / p.ctrl_rate_hz)))
+    n_ticks = int(math.floor(scenario.duration_s / ctrl_dt + 1e-9))
+    log_every = max(1, int(round(p.ctrl_rate_hz / p.log_rate_hz)))
+
+    # Start as a robot that has been holding on the wall: suction at the set-point for its
+    # initial heading, sprockets still.
+    init = scenario.initial
+    sp0, _ = suction.setpoint(init.psi_rad)
+    plant = Plant.steady(p, sp0, init.x_m, init.y_m, init.psi_rad)
+    traj = scenario.trajectory
+
+    log = McapLog(mcap_path) if mcap_path else None
+    if log:
+        log.metadata("run", {"scenario": scenario.name, "controller": p.controller,
+                             "duration_s": scenario.duration_s, "source": scenario.source})
+        log.metadata("params", p.as_dict())
+        if scenario.source and Path(scenario.source).exists():
+            log.attachment("scenario.toml", Path(scenario.source).read_bytes(), "application/toml")
+        log.channel("/truth", TRUTH_FIELDS)
+        log.channel("/reference", REF_FIELDS)
+        log.channel("/errors", ERR_FIELDS)
+        log.channel("/commands", CMD_FIELDS)
+        log.channel("/pressure", PRESSURE_FIELDS)
+        log.event(0.0, f"run start: {scenario.name}, controller {p.controller}")
+
+    ts, eys, epsis, exs, dps, dpmins, fans, sps, sats = [], [], [], [], [], [], [], [], []
+    events: list[tuple[float, str, str]] = []
+    seen_events: set[str] = set()
+    wall0 = time.perf_counter()
+    ended_by = None
+    for k in range(n_ticks):
+        tr = plant.truth()
+        t = tr.t_s
+        est = truth_estimate(tr)
+        ref = traj.at(t)
+        cmd, err = ctrl.update(est, ref, tr.dp_pa)
+        fan = suction.update(t, est.psi_rad, tr.dp_pa, cmd, ctrl.last_accel_demand)
+
+        # Metrics on the true state (the same as err when the controller sees the truth).
+        ex, ey, epsi = tracking_errors(est, ref)
+        dp_min_true = model.dp_min(tr.psi_rad)
+        ts.append(t); exs.append(ex); eys.append(ey); epsis.append(epsi)
+        dps.append(tr.dp_pa); dpmins.append(dp_min_true); fans.append(tr.fan_rpm)
+        sps.append(fan.setpoint_pa); sats.append(cmd.saturated)
+        if log and k % log_every == 0:
+            log.write("/truth", t, [getattr(tr, f) for f in TRUTH_FIELDS])
+            log.write("/reference", t, (ref.x_m, ref.y_m, ref.psi_rad, ref.v_mps, ref.psi_dot_rps))
+            log.write("/errors", t, (ex, ey, epsi, *err.gains))
+            log.write("/commands", t, (cmd.omega1_rps, cmd.omega2_rps, cmd.force1_n, cmd.force2_n,
+                                       cmd.saturated, fan.fan_rpm))
+            log.write("/pressure", t, (tr.dp_pa, fan.setpoint_pa, dp_min_true, tr.dp_pa - dp_min_true))
+
+        plant.step(cmd.omega1_rps, cmd.omega2_rps, fan.fan_rpm, substeps)
+
+        new = [(name, te) for name, te in plant.events.items() if name not in seen_events]
+        for name, te in new:
+            seen_events.add(name)
+            events.append((te, name, "error"))
+            if log:
+                log.event(te, f"plant event: {name}", "error")
+        if new:
+            ended_by = new[0][0]
+            break
+    wall = time.perf_counter() - wall0
+    sim_time = plant.truth().t_s
+    if log:
+        log.event(sim_time, f"run end: {'ended by ' + ended_by if ended_by else 'completed'}")
+        log.close()
+
+    t_a, ey_a, epsi_a = np.array(ts), np.array(eys), np.array(epsis)
+    metrics: dict[str, Any] = {
+        "scenario": scenario.name,
+        "controller": p.controller,
+        "completed": ended_by is None,
+        "detached": "detached" in seen_events,
+        "tipped": "tipped" in seen_events,
+        "slid": "slid" in seen_events,
+    }
+    metrics.update(tracking_metrics(t_a, ey_a, epsi_a))
+    metrics["converged"] = metrics["settling_time_s"] is not None and ended_by is None
+    metrics.update(pressure_metrics(np.array(dps), np.array(dpmins), np.array(fans), p.fan_max_rpm))
+    metrics["saturated_share"] = float(np.mean(sats)) if sats else 0.0
+    metrics["sim_time_s"] = sim_time
+    metrics["wall_time_s"] = wall
+    metrics["speedup"] = sim_time / wall if wall > 0 else None
+    series = {}
+    if keep_series:
+        series = {"t_s": t_a, "ex_m": np.array(exs), "ey_m": ey_a, "epsi_rad": epsi_a,
+                  "dp_pa": np.array(dps), "dp_min_pa": np.array(dpmins), "setpoint_pa": np.array(sps),
+                  "fan_rpm": np.array(fans)}
+    return RunResult(metrics, series, events, str(mcap_path) if mcap_path else None)

@@ -1,0 +1,127 @@
+"""Scenarios as TOML files: the wall, the robot's start, the reference it must track.
+
+    name = "paper_straight"
+    description = "..."
+    duration_s = 30.0              # how long to run (default: the reference's duration)
+
+    [initial]                       # the robot's true start pose
+    x_m = 0.0
+    y_m = 0.2
+    psi_deg = 0.0
+
+    [reference]                     # where the reference starts, then its segments
+    x_m = 0.0
+    y_m = 0.0
+    psi_deg = 0.0
+    [[reference.segments]]
+    type = "line"                   # line | arc | circle | pivot | hold (mission/reference.py)
+    length_m = 1.65
+    speed_mps = 0.055
+
+    [params]                        # parameter overrides (companion/params.py names)
+    gamma_deg = 0.0
+
+Shipped scenarios live in sitl/scenarios/; a name without a path finds them.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from companion.params import Params
+from mission.reference import Pose, ReferenceTrajectory, segment_from_dict
+
+SCENARIO_DIR = Path(__file__).parent / "scenarios"
+_TOP_KEYS = {"name", "description", "duration_s", "initial", "reference", "params", "paper", "faults"}
+
+
+@dataclass
+class Scenario:
+    name: str
+    description: str
+    initial: Pose
+    trajectory: ReferenceTrajectory
+    duration_s: float
+    params: dict[str, Any] = field(default_factory=dict)
+    paper: dict[str, Any] = field(default_factory=dict)  # what the paper reports, for the report
+    faults: dict[str, Any] = field(default_factory=dict)
+    source: str = ""
+
+    def make_params(self, base: Params | None = None) -> Params:
+        return Params.from_mapping(self.params, base)
+
+
+def shipped() -> list[str]:
+    """Names of the scenarios shipped in sitl/scenarios/."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def find(name_or_path: str) -> Path:
+    p = Path(name_or_path)
+    if p.suffix == ".toml" and p.exists():
+        return p
+    cand = SCENARIO_DIR / f"{p.stem if p.suffix == '.toml' else name_or_path}.toml"
+    if cand.exists():
+        return cand
+    raise ValueError(f"no scenario {name_or_path!r}: not a file, and not one of the shipped "
+                     f"scenarios ({', '.join(shipped())})")
+
+
+def load(name_or_path: str) -> Scenario:
+    path = find(name_or_path)
+    with open(path, "rb") as f:
+        try:
+            data = tomllib.load(f)
+        except tomllib.TOMLDecodeError as e:
+            raise ValueError(f"{path}: not valid TOML: {e}") from None
+    try:
+        return from_dict(data, source=str(path))
+    except ValueError as e:
+        raise ValueError(f"{path}: {e}") from None
+
+
+def _pose(d: dict, what: str) -> Pose:
+    unknown = set(d) - {"x_m", "y_m", "psi_deg"}
+    if unknown:
+        raise ValueError(f"[{what}]: unknown keys {sorted(unknown)} (x_m, y_m, psi_deg)")
+    vals = [d.get("x_m", 0.0), d.get("y_m", 0.0), d.get("psi_deg", 0.0)]
+    if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in vals):
+        raise ValueError(f"[{what}]: x_m, y_m, psi_deg must be finite numbers")
+    return Pose(float(vals[0]), float(vals[1]), math.radians(vals[2]))
+
+
+def from_dict(data: dict, source: str = "") -> Scenario:
+    unknown = set(data) - _TOP_KEYS
+    if unknown:
+        raise ValueError(f"unknown keys {sorted(unknown)}")
+    ref = dict(data.get("reference", {}))
+    segs = ref.pop("segments", None)
+    if not segs:
+        raise ValueError("[reference] needs at least one [[reference.segments]]")
+    segments = []
+    for k, s in enumerate(segs):
+        try:
+            segments.append(segment_from_dict(s))
+        except ValueError as e:
+            raise ValueError(f"reference segment {k}: {e}") from None
+    traj = ReferenceTrajectory(_pose(ref, "reference"), segments)
+    duration = float(data.get("duration_s", traj.duration_s))
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration_s must be positive, got {duration}")
+    params = data.get("params", {})
+    Params.from_mapping(params)  # refuse bad parameters now, with their names
+    return Scenario(
+        name=data.get("name", Path(source).stem if source else "scenario"),
+        description=data.get("description", ""),
+        initial=_pose(data.get("initial", {}), "initial"),
+        trajectory=traj,
+        duration_s=duration,
+        params=params,
+        paper=data.get("paper", {}),
+        faults=data.get("faults", {}),
+        source=source,
+    )
