@@ -49,6 +49,16 @@ N_SEAL = 24  # elements around the seal ring; 24 puts the ring's yaw moment with
 SAT_LEVEL = 0.99  # an element counts as "saturated" when 1 - exp(-j/K) exceeds this
 SLID_SPEED_MPS = 0.05  # 'slid': |centre velocity - track kinematic velocity| above this ...
 SLID_TIME_S = 0.5  # ... continuously for this long (friction saturated, the robot slides)
+# Weight of the tangent term of the friction Jacobian. 1 would be the exact tangent
+# (Rosenbrock-Euler); it chatters with a period of two steps (+-35 m/s^2 in the IMU)
+# whenever an element must go from saturated to sticking (belt starting from rest, a
+# slide arresting): in saturation the tangent slope of 1 - exp(-j/K) is ~0, so one step
+# overshoots zero slip by ~dt mu F_N / m = 30 mm/s against a saturation scale of ~0.1 mm/s.
+# 0 is the secant ("lagged magnitude", Picard) linearisation, f ~ -n [c(|s|)/|s|] A s with
+# the magnitude frozen: it is stiffer than the tangent (1 - exp is concave), so a step never
+# overshoots zero slip, and it has the same fixed points, so steady slips and forces are
+# unchanged; transients stay first order in dt (test_dt_convergence_driving).
+JAC_TANGENT = 0.0
 PITCH_TIP_MARGIN = 1e-9  # relative margin on |e| -> l/2 when the load centre reaches a track end
 
 # state vector indices
@@ -215,12 +225,10 @@ def _kernel(s, aux, out, pv, xt, seal, cmd1, cmd2, fan_cmd, n_steps, dt):  # noq
                 Nk = max(N1raw, 0.0)
                 yk = 0.5 * B
                 u = r * s[IOM1]
-                omk = s[IOM1]
             else:
                 Nk = max(N2raw, 0.0)
                 yk = -0.5 * B
                 u = r * s[IOM2]
-                omk = s[IOM2]
             Fk = 0.0
             Fyk = 0.0
             Mzl = 0.0
@@ -256,6 +264,7 @@ def _kernel(s, aux, out, pv, xt, seal, cmd1, cmd2, fan_cmd, n_steps, dt):  # noq
                     wsum = 1.0
                 V = max(abs(u), eps)  # belt speed: sets the time an element has been in contact
                 kv = 1.0 / (V * K)
+                ub = u / V  # sign of the belt speed, linear inside the band
                 scale = Nk / wsum
                 sxk = vx - yk * wz - u  # slip velocity of the belt against the wall, x part
                 for i in range(nc):
@@ -265,8 +274,12 @@ def _kernel(s, aux, out, pv, xt, seal, cmd1, cmd2, fan_cmd, n_steps, dt):  # noq
                         continue
                     # distance travelled since the belt material entered contact: the belt
                     # runs backward relative to the body, so for omega >= 0 it enters at
-                    # the front (x = +l/2)
-                    di = half - xi if omk >= 0.0 else half + xi
+                    # the front (x = +l/2), otherwise at the rear. Inside the regularisation
+                    # band |r omega| < eps this blends linearly to the uniform l/2: a stopped
+                    # belt has no entry end (all of it was laid when it stopped), so a parked
+                    # robot's grip is symmetric, and the force is continuous as omega
+                    # changes sign (the plain switch jumps there).
+                    di = half - xi * ub
                     sx = sxk
                     sy = vy + xi * wz
                     sig = math.sqrt(sx * sx + sy * sy)
@@ -292,6 +305,7 @@ def _kernel(s, aux, out, pv, xt, seal, cmd1, cmd2, fan_cmd, n_steps, dt):  # noq
                     fx = -ni * psi1 * mu * sx
                     fy = -ni * psi1 * mut * sy
                     # df/ds = -n [psi1 A + psi2 A e e^T], psi2 = |s| dpsi1/d|s|, e = s/|s|
+                    psi2 *= JAC_TANGENT
                     D11 = -ni * mu * (psi1 + psi2 * ex * ex)
                     D12 = -ni * mu * psi2 * ex * ey
                     D21 = -ni * mut * psi2 * ey * ex
@@ -359,6 +373,7 @@ def _kernel(s, aux, out, pv, xt, seal, cmd1, cmd2, fan_cmd, n_steps, dt):  # noq
                     ey = sy * inv
                 fx = -nq * psi1 * mud * sx
                 fy = -nq * psi1 * mudt * sy
+                psi2 *= JAC_TANGENT
                 D11 = -nq * mud * (psi1 + psi2 * ex * ex)
                 D12 = -nq * mud * psi2 * ex * ey
                 D21 = -nq * mudt * psi2 * ey * ex

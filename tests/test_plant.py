@@ -314,3 +314,27 @@ def test_actuator_limits():
     assert t.omega2_rps == pytest.approx(-p.motor_omega_max_rps, rel=1e-6)
     assert t.fan_rpm == pytest.approx(p.fan_max_rpm, rel=1e-3)
     assert plant.state[IVY] == plant.state[IVY] and plant.state[IWZ] == plant.state[IWZ]
+
+
+@pytest.mark.parametrize("gamma_deg", [-90.0, 0.0])
+def test_no_chatter_under_random_commands(gamma_deg):
+    """Random sprocket steps from rest: the body acceleration stays of the order the motors
+    allow (alpha_max r ~ 1.1 m/s^2 plus turning), with no step-to-step friction chatter."""
+    p = Params(gamma_deg=gamma_deg)
+    rng = np.random.default_rng(1)
+    plant = Plant.steady(p, 3500.0, psi=1.0)
+    g_in_plane = p.g * math.cos(p.gamma)
+    worst = 0.0
+    for k in range(500):
+        if k % 50 == 0:
+            w1, w2 = rng.uniform(-15, 15, 2)
+        for _ in range(10):
+            plant.step(w1, w2, plant.fan_hold_rpm, 1)
+            t = plant.truth()
+            # remove gravity from the specific force: kinematic acceleration
+            ax = t.ax_mps2 - g_in_plane * math.sin(t.psi_rad)
+            ay = t.ay_mps2 - g_in_plane * math.cos(t.psi_rad)
+            worst = max(worst, math.hypot(ax, ay))
+    print(f"\nrandom commands gamma={gamma_deg}: max |a| {worst:.3f} m/s^2, events {plant.events}")
+    assert worst < 3.0
+    assert all(math.isfinite(v) for v in plant.state)
