@@ -10,25 +10,27 @@ Conventions are those of docs paper-model.md section 1: wall frame X right, Y up
 body x forward, y left; psi from X to x counter-clockwise; track 1 left
 (y = +B/2), track 2 right (y = -B/2); gamma from the vertical.
 
-Why numba: each plant step evaluates ~56 contact elements (2 x contact_points
-track elements + N_SEAL seal elements), each with an exp, a 2x2 force Jacobian
-and its 3x3 projection, then a 3x3 linear solve. A numpy-vectorised version of
-the force evaluation alone costs ~50-60 us per step (dozens of small-array
-operations at ~1 us each; bench/bench_plant.py measures it), i.e. ~550 us per
-10-step call against a budget of ~30 us for 100x real time at 100 Hz control;
-pure Python loops are slower still (~150 us per step). The jitted kernel below
-runs the whole 10-step call in ~10 us (measured figures in bench/bench_plant.py's
-output and in the module's report). One kernel does everything (a single compile,
-cached on disk with cache=True).
+Why numba: each plant step evaluates ~64 contact elements (2 x contact_points = 40
+track elements + N_SEAL = 24 seal elements), each with an exp, a 2x2 force Jacobian and
+its 3x3 projection, then a 3x3 linear solve. A numpy-vectorised version of the force
+evaluation alone measures ~50 us per step (dozens of small-array operations at ~1 us
+each, bench/bench_plant.py), i.e. ~500 us per 10-step call against a budget of ~30 us
+for 100x real time with 100 Hz control; Python loops over the elements would be slower
+still. The jitted kernel below measures ~9 us per 10-step call (0.9 us per step, call
+overhead ~0.75 us) on the development machine. One kernel does everything: a single
+compile (~2 s), cached on disk with cache=True (~0.3 s to load).
 
 Time integration: the regularised friction is extremely stiff (at zero slip the
 velocity slope is ~1e5 N s/m against m = 2.73 kg, i.e. a time constant of ~30 us),
-so explicit Euler at 1 ms is violently unstable. The velocities use linearly-
-implicit (Rosenbrock-Euler) steps: friction forces F(v) and their analytic
-Jacobian J = dF/dv are computed at the start of the step, then
-(M - dt J) dv = dt F is solved. Positions then use the new velocities
-(semi-implicit Euler) at the mid-step heading. Actuator and chamber lags use
-exact exponential discretisation.
+so explicit Euler at 1 ms is violently unstable. The velocities use a linearly-implicit
+Euler step: the friction forces F(v) and their Jacobian J = dF/d(vx, vy, wz) (each
+element's 2x2 derivative of force w.r.t. slip, mapped through its lever arm) are
+computed at the start of the step, then (M - dt J) dv = dt F is solved (3x3, Cramer).
+The Jacobian is the secant one (see JAC_TANGENT for why not the exact tangent).
+Positions then use the new velocities (semi-implicit Euler) at the mid-step heading.
+Actuator and chamber lags use exact exponential discretisation. The outputs of a call
+(forces, loads, accelerations, see PlantTruth) are those evaluated at the start of its
+last substep, i.e. one plant step (1 ms) older than the state.
 """
 
 from __future__ import annotations
@@ -69,6 +71,16 @@ NX = 10
 # timer, event times (NaN until the event happens)
 A_CNT, A_AXP, A_AYP, A_SLIDT, A_EV_TIP, A_EV_DET, A_EV_SLID = range(7)
 NAUX = 7
+# Events, each stamped with the sim time of the state where it was first seen:
+#  tipped   - the tracks still carry load (F_N1 + F_N2 > 0) but one of F_N1, F_N2 is negative
+#             (a track lifts: roll about the lower track), or a track's load centre reaches
+#             its end (pitch-over heading up or down: Fp < 2 H G cos(gamma) / l, inertia aside).
+#             The plant then carries on with the loads clipped at 0; it does not simulate
+#             the fall itself.
+#  detached - Fp - G sin(gamma) <= 0: the tracks carry nothing (ceiling, or dp collapsed).
+#  slid     - the centre's velocity differs from the tracks' kinematic velocity
+#             r (omega1 + omega2) / 2 along the heading by more than SLID_SPEED_MPS for
+#             SLID_TIME_S without a break; stamped when the SLID_TIME_S is complete.
 EVENT_NAMES = ("tipped", "detached", "slid")
 _EVENT_IDX = (A_EV_TIP, A_EV_DET, A_EV_SLID)
 
