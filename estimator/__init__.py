@@ -1,0 +1,3 @@
+"""State estimation aboard the robot: sensor records in, StateEstimate + Health out."""
+
+from estimator.ekf import Estimator, UnicycleEKF, f_state, jacobian_f  # noqa: F401

@@ -71,7 +71,7 @@ SENSOR_SPECS: tuple[ParamSpec, ...] = (
     _p("imu_gyro_step_t_s", -1.0, "s", -1.0, 1e6, "sensors", "Time of a scheduled gyro bias step fault, -1 = none."),
     _p("imu_gyro_step_rps", 0.02, "rad/s", -10.0, 10.0, "sensors", "Size of the scheduled gyro bias step."),
     _p("imu_acc_sigma_mps2", 0.02, "m/s^2", 0.0, 10.0, "sensors", "Accelerometer white noise per sample and axis. Chosen."),
-    _p("imu_acc_bias_sigma_mps2", 0.01, "m/s^2", 0.0, 10.0, "sensors", "Accelerometer turn-on bias per axis, 1 sigma. Chosen."),
+    _p("imu_acc_bias_sigma_mps2", 0.02, "m/s^2", 0.0, 10.0, "sensors", "Accelerometer turn-on bias per axis, 1 sigma (2 mg: 0.12 deg of heading from gravity, like a 0.1-0.2 deg tilt accuracy of an INS of this class). Chosen."),
     _p("imu_truth_accel", "specific_force", "-", None, None, "sensors",
        "What the truth's ax_mps2/ay_mps2 hold: 'specific_force' (gravity included, what an "
        "accelerometer reads: sitl/plant.py's PlantTruth) or 'kinematic' (body acceleration "
@@ -112,8 +112,18 @@ ESTIMATOR_SPECS: tuple[ParamSpec, ...] = (
        "braking only slowly; the encoders carry fast speed changes)."),
     _p("ekf_q_yaw_acc_rps2", 0.05, "rad/s^2/sqrt(Hz)", 0.0, 100.0, "estimator",
        "Process noise: white yaw acceleration driving psi_dot. Chosen."),
-    _p("ekf_q_pos_mps", 0.003, "m/s/sqrt(Hz)", 0.0, 10.0, "estimator",
-       "Process noise on X, Y: unmodelled lateral skid (vy = s0 psi_dot) and slip. Chosen."),
+    _p("ekf_q_psi_rad_rts", 0.015, "rad/sqrt(s)", 0.0, 10.0, "estimator",
+       "Heading random walk. Stands for the slowly varying errors of the heading references "
+       "that the filter does not carry as states (accelerometer bias: 2 mg is 0.12 deg; "
+       "vibration; the IMU yaw's slow error), so P does not shrink below them: it keeps "
+       "the heading sigma near 0.12 deg on a vertical wall. Chosen by the NEES test."),
+    _p("ekf_vy_sigma_mps", 0.02, "m/s", 1e-5, 10.0, "estimator",
+       "Stationary sigma of the lateral speed state (Gauss-Markov): vy = s0 psi_dot with "
+       "|s0| < 0.09 m and |psi_dot| < 0.25 rad/s at the paper's speeds."),
+    _p("ekf_vy_tau_s", 5.0, "s", 0.01, 1e4, "estimator", "Correlation time of the lateral speed state. Chosen."),
+    _p("ekf_q_pos_mps", 0.001, "m/s/sqrt(Hz)", 0.0, 10.0, "estimator",
+       "Process noise on X, Y: what the model still leaves out (tag vibration, wall "
+       "unevenness). Chosen."),
     _p("ekf_q_gyro_bias_rps_rts", 1e-4, "rad/s/sqrt(s)", 0.0, 1.0, "estimator", "Gyro bias random walk (matches imu_gyro_brw_rps_rts)."),
     _p("ekf_uwb_sigma_m", 0.05, "m", 0.001, 10.0, "estimator",
        "UWB noise per axis assumed by the filter; the device's sigma_m is used if larger."),

@@ -1,0 +1,469 @@
+"""The robot's state estimator: an extended Kalman filter on the wall plane.
+
+State x = [X, Y, psi, v, psi_dot, b_g, vy]: wall-frame position (m), heading (rad, X to
+body x, CCW), forward speed (m/s), yaw rate (rad/s), gyro bias (rad/s) and lateral
+(body y) speed (m/s).
+
+vy earns its place: a skid-steered track turns about a shifted centre, vy = s0 psi_dot
+(paper-model.md section 3) with |s0| ~ 0.06-0.09 m on a wall, so on the 0.375 m circle
+at 0.075 m/s vy ~ 0.015 m/s, 20% of v. Left out, UWB (whose gain is ~1% per sample at
+50 Hz) lets the position lag by vy times a ~2 s time constant: ~3 cm. It is a first-
+order Gauss-Markov state (ekf_vy_sigma_mps, ekf_vy_tau_s) so it decays to 0 when
+nothing observes it (UWB blackout).
+
+Process model (unicycle, constant speed and turn rate between steps, mid-point heading)
+    psi_m = psi + psi_dot dt / 2
+    X' = X + (v cos(psi_m) - vy sin(psi_m)) dt,  Y' = Y + (v sin(psi_m) + vy cos(psi_m)) dt
+    psi' = psi + psi_dot dt,  v' = v,  psi_dot' = psi_dot,  b_g' = b_g,  vy' = a vy
+    (a = exp(-dt / ekf_vy_tau_s))
+driven by white forward and yaw accelerations (ekf_q_accel_mps2, ekf_q_yaw_acc_rps2),
+a random walk of the bias (ekf_q_gyro_bias_rps_rts), a heading random walk for the
+heading references' slow errors (ekf_q_psi_rad_rts) and a small position noise
+(ekf_q_pos_mps).
+F = df/dx is analytic (``jacobian_f``, tested against finite differences).
+
+Measurements (each scalar or 2-D, Joseph-form update, P symmetrised after each):
+- UWB position z = [X, Y], R = max(ekf_uwb_sigma_m, device sigma, floor)^2, gated on
+  the Mahalanobis distance y^T S^-1 y <= ekf_uwb_gate_chi2 (chi-square, 2 dof). If every
+  sample is rejected for ekf_uwb_reset_s the position is reset to the UWB (PX4 does the
+  same on an innovation-check timeout). Optional tag velocity z = R(psi) [v, vy].
+- IMU yaw z = psi, innovation wrapped to (-pi, pi], gated.
+- Gyro z = psi_dot + b_g.
+- Heading from gravity: the accelerometer's in-plane specific force is
+  f = (a_x + g cos(gamma) sin psi, a_y + g cos(gamma) cos psi); with a_x ~ 0 and the
+  centripetal a_y = v psi_dot removed, psi = atan2(f_x, f_y - v psi_dot) with noise
+  ekf_acc_sigma_mps2 / (g cos gamma). It cannot work where g cos(gamma) vanishes
+  (near-horizontal surfaces: floor, ceiling): skipped when |cos gamma| < ekf_acc_min_cos,
+  and for samples whose in-plane magnitude is off g cos(gamma) by more than
+  ekf_acc_mag_tol (bumps, hard acceleration). There heading rests on the IMU yaw and gyro.
+- Encoders z = ekf_enc_scale * r (w1 + w2) / 2 = v. The slip factor is FIXED, not a
+  state: at the set-point pressure Wong's law gives at most ~7% slip (heading up) and it
+  changes sign with heading, so a random-walk state would lag every turn; it is
+  observable only from UWB while moving, which already corrects the position directly.
+  Its effect is modelled as noise (ekf_enc_slip_frac v) instead; over a 3 s UWB blackout
+  at 0.055 m/s it is at most ~1 cm. The track difference is not used for yaw rate
+  (skid steering: the kinematic yaw rate r(w2-w1)/B is far from the true one).
+
+Late measurements: the PX4 EKF2 / ArduPilot EKF3 design. Every measurement is buffered
+and the filter runs on a delayed horizon t_h = t - ekf_delay_s, fusing in time-stamp
+order; an output predictor then carries the horizon state to t by integrating the
+buffered gyro and encoder samples (mean only; P is propagated one step). Cost per tick
+is constant (no re-prediction burst when a UWB sample lands), and fused measurements
+meet the state at their own time. A measurement older than the horizon is fused at the
+horizon as if current ('late' in stats) or dropped beyond ekf_late_max_s.
+
+Health: DEGRADED when UWB, IMU or encoders have not been fused for their timeout (at
+the horizon), OK again at the next fused sample; FAILED when the position or heading
+sigma exceeds ekf_fail_*.
+"""
+
+from __future__ import annotations
+
+import bisect
+import itertools
+import math
+from typing import Any
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from companion.messages import (EncoderMeasurement, Health, ImuMeasurement, PressureMeasurement,
+                                StateEstimate, UwbMeasurement)
+from estimator.params import resolve
+
+NX = 7
+IX, IY, IPSI, IV, IW, IB, IVY = range(NX)
+_TWO_PI = 2.0 * math.pi
+
+
+def wrap(a: float) -> float:
+    """Angle to [-pi, pi)."""
+    return (a + math.pi) % _TWO_PI - math.pi
+
+
+def f_state(x: np.ndarray, dt: float, vy_tau_s: float = 5.0) -> np.ndarray:
+    """The process model x' = f(x, dt)."""
+    psi, v, w, vy = x[IPSI], x[IV], x[IW], x[IVY]
+    pm = psi + 0.5 * w * dt
+    c, s = math.cos(pm), math.sin(pm)
+    out = x.copy()
+    out[IX] += (v * c - vy * s) * dt
+    out[IY] += (v * s + vy * c) * dt
+    out[IPSI] = psi + w * dt
+    out[IVY] = vy * math.exp(-dt / vy_tau_s)
+    return out
+
+
+def jacobian_f(x: np.ndarray, dt: float, vy_tau_s: float = 5.0) -> np.ndarray:
+    """F = df/dx at x."""
+    psi, v, w, vy = x[IPSI], x[IV], x[IW], x[IVY]
+    pm = psi + 0.5 * w * dt
+    c, s = math.cos(pm), math.sin(pm)
+    dxp = -(v * s + vy * c) * dt  # dX'/dpsi_m
+    dyp = (v * c - vy * s) * dt  # dY'/dpsi_m
+    F = np.eye(NX)
+    F[IX, IPSI], F[IX, IV], F[IX, IW], F[IX, IVY] = dxp, dt * c, dxp * 0.5 * dt, -dt * s
+    F[IY, IPSI], F[IY, IV], F[IY, IW], F[IY, IVY] = dyp, dt * s, dyp * 0.5 * dt, dt * c
+    F[IPSI, IW] = dt
+    F[IVY, IVY] = math.exp(-dt / vy_tau_s)
+    return F
+
+
+def h_uwb_vel(x: np.ndarray) -> np.ndarray:
+    """Wall-frame velocity R(psi) [v, vy]."""
+    c, s, v, vy = math.cos(x[IPSI]), math.sin(x[IPSI]), x[IV], x[IVY]
+    return np.array([v * c - vy * s, v * s + vy * c])
+
+
+def jacobian_uwb_vel(x: np.ndarray) -> np.ndarray:
+    c, s, v, vy = math.cos(x[IPSI]), math.sin(x[IPSI]), x[IV], x[IVY]
+    H = np.zeros((2, NX))
+    H[0, IPSI], H[0, IV], H[0, IVY] = -v * s - vy * c, c, -s
+    H[1, IPSI], H[1, IV], H[1, IVY] = v * c - vy * s, s, c
+    return H
+
+
+def heading_from_specific_force(fx: float, fy: float, v: float, w: float) -> float:
+    """psi from the in-plane specific force, centripetal part v psi_dot removed."""
+    return math.atan2(fx, fy - v * w)
+
+
+_E = np.eye(NX)
+_H_PSI = _E[IPSI].copy()
+_H_V = _E[IV].copy()
+_H_GYRO = _E[IW] + _E[IB]
+_H_POS = _E[:2].copy()
+
+
+class UnicycleEKF(ExtendedKalmanFilter):
+    """filterpy's EKF with the nonlinear unicycle prediction (predict_x overridden, F
+    analytic) and a lean gated Joseph-form update for the scalar and 2-D measurements."""
+
+    def __init__(self, vy_tau_s: float = 5.0) -> None:
+        super().__init__(dim_x=NX, dim_z=2)
+        self.vy_tau_s = vy_tau_s
+
+    def predict_x(self, u: float = 0.0) -> None:
+        """u is the step dt. Sets F at the prior state, then moves x through f."""
+        self.F = jacobian_f(self.x, u, self.vy_tau_s)
+        self.x = f_state(self.x, u, self.vy_tau_s)
+        self.x[IPSI] = wrap(self.x[IPSI])
+
+    def predict(self, u: float = 0.0) -> None:  # same as filterpy's, without the prior copies
+        self.predict_x(u)
+        self.P = self.F @ self.P @ self.F.T + self.Q
+
+    def fuse_scalar(self, h: np.ndarray, innov: float, r: float, gate: float) -> tuple[bool, float]:
+        """Fuse one scalar measurement with row h, innovation z - h(x), variance r.
+        Returns (accepted, normalised squared innovation)."""
+        P = self.P
+        pht = P @ h
+        s = float(h @ pht) + r
+        d2 = innov * innov / s
+        if d2 > gate:
+            return False, d2
+        k = pht / s
+        ikh = _E - np.outer(k, h)
+        self.P = ikh @ P @ ikh.T + r * np.outer(k, k)
+        self.P = 0.5 * (self.P + self.P.T)
+        self.x = self.x + k * innov
+        self.x[IPSI] = wrap(self.x[IPSI])
+        return True, d2
+
+    def fuse_vector(self, H: np.ndarray, innov: np.ndarray, R: np.ndarray, gate: float) -> tuple[bool, float]:
+        """Fuse a 2-D measurement (Joseph form). Returns (accepted, Mahalanobis d^2)."""
+        P = self.P
+        pht = P @ H.T
+        S = H @ pht + R
+        a, b, c, d = S[0, 0], S[0, 1], S[1, 0], S[1, 1]
+        det = a * d - b * c
+        Si = np.array([[d, -b], [-c, a]]) / det
+        d2 = float(innov @ Si @ innov)
+        if d2 > gate:
+            return False, d2
+        K = pht @ Si
+        ikh = _E - K @ H
+        self.P = ikh @ P @ ikh.T + K @ R @ K.T
+        self.P = 0.5 * (self.P + self.P.T)
+        self.x = self.x + K @ innov
+        self.x[IPSI] = wrap(self.x[IPSI])
+        self.y, self.S, self.SI, self.K = innov, S, Si, K
+        return True, d2
+
+
+class Estimator:
+    """Estimator(params_like=None, initial=None, t_s=None, **overrides)
+
+    initial: a StateEstimate, or a pose (x_m, y_m, psi_rad) with t_s (default 0).
+    predict(t_s): advance to time t_s (fuses what the horizon has passed).
+    update(record): take a UwbMeasurement / ImuMeasurement / EncoderMeasurement /
+      PressureMeasurement (buffered; fused when the horizon reaches its t_s).
+    estimate() -> StateEstimate at the last predict time (output predictor).
+    covariance: 7x7 covariance at that time (horizon P propagated over the lag).
+    horizon() -> (t_h, x, P) of the filter itself (for consistency checks).
+    stats: counts (uwb_fused, uwb_rejected, uwb_resets, late, ...).
+    reset(state, t_s=None): restart from a StateEstimate or pose.
+    """
+
+    def __init__(self, params_like: Any = None, initial: Any = None, t_s: float | None = None,
+                 **overrides: Any) -> None:
+        self.p = p = resolve(params_like, **overrides)
+        self._cg = math.cos(math.radians(p.gamma_deg))
+        self._gc = p.g * self._cg
+        self._acc_ok = abs(self._cg) >= p.ekf_acc_min_cos
+        self.ekf = UnicycleEKF(p.ekf_vy_tau_s)
+        self.reset(initial if initial is not None else (0.0, 0.0, 0.0), t_s)
+
+    # --- state management ----------------------------------------------------------------
+    def reset(self, state: Any, t_s: float | None = None) -> None:
+        p = self.p
+        sp, spsi = p.ekf_init_pos_sigma_m, p.ekf_init_psi_sigma_rad
+        if isinstance(state, StateEstimate):
+            x0 = [state.x_m, state.y_m, state.psi_rad, state.v_mps, state.psi_dot_rps, 0.0, 0.0]
+            t0 = state.t_s if t_s is None else t_s
+            if state.pos_sigma_m > 0.0:
+                sp = state.pos_sigma_m
+            if state.psi_sigma_rad > 0.0:
+                spsi = state.psi_sigma_rad
+        else:
+            vals = list(state) + [0.0] * (NX - len(state))
+            x0 = vals[:NX]
+            t0 = 0.0 if t_s is None else t_s
+        x0[IPSI] = wrap(x0[IPSI])
+        self.ekf.x = np.array(x0, dtype=float)
+        self.ekf.P = np.diag([sp ** 2, sp ** 2, spsi ** 2, p.ekf_init_v_sigma_mps ** 2,
+                              p.ekf_init_w_sigma_rps ** 2, p.ekf_init_bias_sigma_rps ** 2,
+                              p.ekf_vy_sigma_mps ** 2])
+        self.t_h = float(t0)  # filter (horizon) time
+        self.t_now = float(t0)
+        self._buf: list[tuple[float, int, Any]] = []
+        self._seq = itertools.count()
+        self._last = {"uwb": t0, "imu": t0, "enc": t0}
+        self._uwb_rej_since: float | None = None
+        self._out: StateEstimate | None = None
+        self._out_P: np.ndarray | None = None
+        self.last_dp_pa = float("nan")
+        self.last_dp_t_s = float("nan")
+        self._dp_repeat = 0
+        self.baro_frozen = False
+        self.stats = {k: 0 for k in (
+            "predict_steps", "uwb_fused", "uwb_rejected", "uwb_resets", "uwb_vel_fused",
+            "uwb_vel_rejected", "yaw_fused", "yaw_rejected", "gyro_fused", "acc_fused",
+            "acc_rejected", "acc_skipped", "enc_fused", "late", "dropped_late", "dropped_overflow")}
+
+    @property
+    def x(self) -> np.ndarray:
+        return self.ekf.x
+
+    def horizon(self) -> tuple[float, np.ndarray, np.ndarray]:
+        return self.t_h, self.ekf.x.copy(), self.ekf.P.copy()
+
+    # --- time ------------------------------------------------------------------------
+    def _set_q(self, dt: float) -> None:
+        p = self.p
+        qw2 = p.ekf_q_yaw_acc_rps2 ** 2
+        Q = np.zeros((NX, NX))
+        Q[IX, IX] = Q[IY, IY] = p.ekf_q_pos_mps ** 2 * dt
+        Q[IPSI, IPSI] = qw2 * dt ** 3 / 3.0 + p.ekf_q_psi_rad_rts ** 2 * dt
+        Q[IPSI, IW] = Q[IW, IPSI] = qw2 * dt ** 2 / 2.0
+        Q[IW, IW] = qw2 * dt
+        Q[IV, IV] = p.ekf_q_accel_mps2 ** 2 * dt
+        Q[IB, IB] = p.ekf_q_gyro_bias_rps_rts ** 2 * dt
+        Q[IVY, IVY] = p.ekf_vy_sigma_mps ** 2 * (1.0 - math.exp(-2.0 * dt / p.ekf_vy_tau_s))
+        self.ekf.Q = Q
+
+    def _advance(self, t: float) -> None:
+        dt = t - self.t_h
+        if dt <= 0.0:
+            return
+        n = max(1, math.ceil(dt / self.p.ekf_max_dt_s - 1e-9))
+        h = dt / n
+        self._set_q(h)
+        for _ in range(n):
+            self.ekf.predict(h)
+        self.stats["predict_steps"] += n
+        self.t_h = t
+
+    def predict(self, t_s: float) -> None:
+        if t_s > self.t_now:
+            self.t_now = t_s
+        t_h = self.t_now - self.p.ekf_delay_s
+        buf = self._buf
+        i = 0
+        while i < len(buf) and buf[i][0] <= t_h:
+            t_m, _, m = buf[i]
+            self._advance(t_m)
+            self._fuse(m)
+            i += 1
+        if i:
+            del buf[:i]
+        self._advance(t_h)
+        self._out = None
+
+    def update(self, m: Any) -> None:
+        t = m.t_s
+        self._out = None
+        if t < self.t_h:
+            if self.t_h - t > self.p.ekf_late_max_s:
+                self.stats["dropped_late"] += 1
+                return
+            self.stats["late"] += 1
+            self._fuse(m)
+            return
+        bisect.insort(self._buf, (t, next(self._seq), m))
+        if len(self._buf) > self.p.ekf_buffer_len:
+            t0, _, m0 = self._buf.pop(0)
+            self.stats["dropped_overflow"] += 1
+
+    # --- fusion --------------------------------------------------------------------------
+    def _fuse(self, m: Any) -> None:
+        if isinstance(m, ImuMeasurement):
+            self._fuse_imu(m)
+        elif isinstance(m, EncoderMeasurement):
+            self._fuse_enc(m)
+        elif isinstance(m, UwbMeasurement):
+            self._fuse_uwb(m)
+        elif isinstance(m, PressureMeasurement):
+            self._take_pressure(m)
+        else:
+            raise TypeError(f"estimator cannot use a {type(m).__name__}")
+
+    def _fuse_uwb(self, m: UwbMeasurement) -> None:
+        p, ekf, st = self.p, self.ekf, self.stats
+        sig = p.ekf_uwb_sigma_m
+        if m.sigma_m == m.sigma_m and m.sigma_m > sig:
+            sig = m.sigma_m
+        sig = max(sig, p.ekf_uwb_sigma_floor_m)
+        r = sig * sig
+        R = np.array([[r, 0.0], [0.0, r]])
+        innov = np.array([m.x_m - ekf.x[IX], m.y_m - ekf.x[IY]])
+        ok, _ = ekf.fuse_vector(_H_POS, innov, R, p.ekf_uwb_gate_chi2)
+        if ok:
+            st["uwb_fused"] += 1
+            self._last["uwb"] = max(self._last["uwb"], m.t_s)
+            self._uwb_rej_since = None
+        else:
+            st["uwb_rejected"] += 1
+            if self._uwb_rej_since is None:
+                self._uwb_rej_since = m.t_s
+            elif m.t_s - self._uwb_rej_since >= p.ekf_uwb_reset_s:
+                # the filter has left the measurements behind: trust them again
+                P = ekf.P
+                P[:2, :] = 0.0
+                P[:, :2] = 0.0
+                P[0, 0] = P[1, 1] = r
+                ekf.x[IX], ekf.x[IY] = m.x_m, m.y_m
+                st["uwb_resets"] += 1
+                self._uwb_rej_since = None
+                self._last["uwb"] = max(self._last["uwb"], m.t_s)
+            return
+        if p.ekf_uwb_use_vel and m.vx_mps == m.vx_mps and m.vy_mps == m.vy_mps:
+            rv = p.ekf_uwb_vel_sigma_mps ** 2
+            z = np.array([m.vx_mps, m.vy_mps])
+            ok, _ = ekf.fuse_vector(jacobian_uwb_vel(ekf.x), z - h_uwb_vel(ekf.x),
+                                    np.array([[rv, 0.0], [0.0, rv]]), p.ekf_uwb_gate_chi2)
+            st["uwb_vel_fused" if ok else "uwb_vel_rejected"] += 1
+
+    def _fuse_imu(self, m: ImuMeasurement) -> None:
+        p, ekf, st = self.p, self.ekf, self.stats
+        self._last["imu"] = max(self._last["imu"], m.t_s)
+        # gyro rate first: it is the best-known and carries the bias
+        ekf.fuse_scalar(_H_GYRO, m.yaw_rate_rps - ekf.x[IW] - ekf.x[IB], p.ekf_gyro_sigma_rps ** 2, math.inf)
+        st["gyro_fused"] += 1
+        if m.yaw_rad == m.yaw_rad:
+            ok, _ = ekf.fuse_scalar(_H_PSI, wrap(m.yaw_rad - ekf.x[IPSI]), p.ekf_yaw_sigma_rad ** 2,
+                                    p.ekf_yaw_gate_chi2)
+            st["yaw_fused" if ok else "yaw_rejected"] += 1
+        if not self._acc_ok:
+            st["acc_skipped"] += 1
+            return
+        v, w = ekf.x[IV], ekf.x[IW]
+        fx, fy = m.accel_x_mps2, m.accel_y_mps2 - v * w
+        gc = abs(self._gc)
+        if abs(math.hypot(fx, fy) - gc) > p.ekf_acc_mag_tol * gc:
+            st["acc_skipped"] += 1
+            return
+        psi_a = math.atan2(fx, fy) if self._gc > 0 else math.atan2(-fx, -fy)
+        sa = p.ekf_acc_sigma_mps2 / gc
+        ok, _ = ekf.fuse_scalar(_H_PSI, wrap(psi_a - ekf.x[IPSI]), sa * sa, p.ekf_acc_gate_chi2)
+        st["acc_fused" if ok else "acc_rejected"] += 1
+
+    def _enc_speed(self, m: EncoderMeasurement) -> float:
+        return self.p.ekf_enc_scale * self.p.r * 0.5 * (m.omega1_rps + m.omega2_rps)
+
+    def _fuse_enc(self, m: EncoderMeasurement) -> None:
+        p, ekf = self.p, self.ekf
+        self._last["enc"] = max(self._last["enc"], m.t_s)
+        z = self._enc_speed(m)
+        r = (p.ekf_enc_scale * p.ekf_enc_sigma_mps) ** 2 + (p.ekf_enc_slip_frac * z) ** 2
+        ekf.fuse_scalar(_H_V, z - ekf.x[IV], r, math.inf)
+        self.stats["enc_fused"] += 1
+
+    def _take_pressure(self, m: PressureMeasurement) -> None:
+        if m.dp_pa == self.last_dp_pa:
+            self._dp_repeat += 1
+        else:
+            self._dp_repeat = 0
+        self.baro_frozen = self._dp_repeat + 1 >= self.p.ekf_baro_freeze_n
+        self.last_dp_pa, self.last_dp_t_s = m.dp_pa, m.t_s
+
+    # --- output --------------------------------------------------------------------------
+    def health(self) -> tuple[Health, tuple[str, ...]]:
+        p, t = self.p, self.t_h
+        P = self.ekf.P
+        if max(P[IX, IX], P[IY, IY]) > p.ekf_fail_pos_sigma_m ** 2 or P[IPSI, IPSI] > p.ekf_fail_psi_sigma_rad ** 2:
+            return Health.FAILED, ("covariance",)
+        why = tuple(k for k, tmo in (("uwb", p.ekf_uwb_timeout_s), ("imu", p.ekf_imu_timeout_s),
+                                     ("enc", p.ekf_enc_timeout_s)) if t - self._last[k] > tmo)
+        return (Health.DEGRADED, why) if why else (Health.OK, ())
+
+    def _output(self) -> None:
+        """Carry the horizon state to t_now through the buffered gyro and encoder samples."""
+        x = self.ekf.x
+        X, Y, psi, v, w, b, vy = (float(a) for a in x)
+        t = self.t_h
+        t_end = self.t_now
+        for t_m, _, m in self._buf:
+            if t_m > t_end:
+                break
+            dt = t_m - t
+            if dt > 0.0:
+                pm = psi + 0.5 * w * dt
+                c, s = math.cos(pm), math.sin(pm)
+                X += (v * c - vy * s) * dt
+                Y += (v * s + vy * c) * dt
+                psi += w * dt
+                t = t_m
+            if type(m) is ImuMeasurement:
+                w = m.yaw_rate_rps - b
+            elif type(m) is EncoderMeasurement:
+                v = self._enc_speed(m)
+        dt = t_end - t
+        if dt > 0.0:
+            pm = psi + 0.5 * w * dt
+            c, s = math.cos(pm), math.sin(pm)
+            X += (v * c - vy * s) * dt
+            Y += (v * s + vy * c) * dt
+            psi += w * dt
+        lag = t_end - self.t_h
+        if lag > 0.0:
+            F = jacobian_f(x, lag, self.p.ekf_vy_tau_s)
+            self._set_q(lag)
+            P = F @ self.ekf.P @ F.T + self.ekf.Q
+        else:
+            P = self.ekf.P.copy()
+        self._out_P = P
+        health, _ = self.health()
+        self._out = StateEstimate(t_end, X, Y, wrap(psi), v, w, health,
+                                  math.sqrt(0.5 * (P[IX, IX] + P[IY, IY])), math.sqrt(P[IPSI, IPSI]))
+
+    def estimate(self) -> StateEstimate:
+        if self._out is None:
+            self._output()
+        return self._out
+
+    @property
+    def covariance(self) -> np.ndarray:
+        if self._out is None:
+            self._output()
+        return self._out_P.copy()
