@@ -93,8 +93,8 @@ NOUT = 25
 # parameter vector indices
 (P_M, P_IZ, P_L, P_B, P_H, P_R, P_G, P_GC, P_GS, P_MU, P_MUD, P_MUF, P_MUT, P_MUDT,
  P_K, P_KS, P_AP, P_FANK, P_FANMAX, P_FANTAU, P_CHTAU, P_LEAKA, P_LEAKWL, P_MOTTAU,
- P_OMMAX, P_ALMAX, P_EPS) = range(27)
-NP = 27
+ P_OMMAX, P_ALMAX, P_EPS, P_KLAT) = range(28)
+NP = 28
 
 
 def pack_params(p: Params) -> np.ndarray:
@@ -106,6 +106,7 @@ def pack_params(p: Params) -> np.ndarray:
     v[P_GS] = p.G * math.sin(p.gamma)  # normal weight, pulling off the wall
     v[P_MU], v[P_MUD], v[P_MUF] = p.mu, p.mu_delta, p.mu_f
     v[P_MUT], v[P_MUDT], v[P_K] = p.mu_t, p.mu_delta_t, p.K_shear
+    v[P_KLAT] = p.K_shear_lat
     v[P_KS] = p.k_s if math.isfinite(p.k_s) else 1e300  # d = 0: no seal load
     v[P_AP] = p.Ap
     v[P_FANK], v[P_FANMAX], v[P_FANTAU] = p.fan_k_pa_per_rpm2, p.fan_max_rpm, p.fan_tau_s
@@ -164,6 +165,7 @@ def _kernel(s, aux, out, pv, xt, seal, cmd1, cmd2, fan_cmd, n_steps, dt):  # noq
     mut = pv[P_MUT]
     mudt = pv[P_MUDT]
     K = pv[P_K]
+    Klat = pv[P_KLAT]
     eps = pv[P_EPS]
     nc = xt.shape[0]
     ns = seal.shape[0]
@@ -275,7 +277,7 @@ def _kernel(s, aux, out, pv, xt, seal, cmd1, cmd2, fan_cmd, n_steps, dt):  # noq
                     wbuf[nc - 1 if e > 0.0 else 0] = 1.0
                     wsum = 1.0
                 V = max(abs(u), eps)  # belt speed: sets the time an element has been in contact
-                kv = 1.0 / (V * K)
+                kv = 1.0 / V
                 ub = u / V  # sign of the belt speed, linear inside the band
                 scale = Nk / wsum
                 sxk = vx - yk * wz - u  # slip velocity of the belt against the wall, x part
@@ -295,7 +297,14 @@ def _kernel(s, aux, out, pv, xt, seal, cmd1, cmd2, fan_cmd, n_steps, dt):  # noq
                     sx = sxk
                     sy = vy + xi * wz
                     sig = math.sqrt(sx * sx + sy * sy)
-                    k0 = di * kv  # j / K = k0 |s|: Wong's j = |s| d / V
+                    # Wong's shear displacement j = s d / V, normalised by its modulus per
+                    # axis (K_shear along the track, K_shear_lat across it: the paper's
+                    # lateral law is Coulomb, i.e. a small lateral modulus); the force acts
+                    # against the slip velocity, as Coulomb friction does once it slides.
+                    qx = sx / K
+                    qy = sy / Klat
+                    qn = math.sqrt(qx * qx + qy * qy)
+                    k0 = di * kv * (qn / sig if sig > 1e-12 else 1.0 / K)  # j / K = k0 |s|
                     a = k0 * sig
                     if a < 1e-6:
                         c = a

@@ -229,20 +229,28 @@ def test_turning_in_place_coulomb_limit():
 
 
 def test_turning_in_place_default_wall():
-    """Table 2 values: shear build-up near the centre and the longitudinal slip the tracks
-    need to drive the turn (the friction is along the slip) make the lateral resistance
-    ~16 % smaller than the Coulomb M_r; the plant matches the continuous 2-D law."""
-    p = Params(gamma_deg=-90.0)
-    t, N, Mr_hand, Ms_hand, M_drive, M_lat = turn_in_place(p, 1500.0, 6.0)
-    M2 = sum(track_yaw_moment_hand(p, N, y, w, t.vx_mps, t.vy_mps, t.psi_dot_rps)
-             for y, w in ((p.B / 2, t.omega1_rps), (-p.B / 2, t.omega2_rps)))
-    print(f"\nturn (Table 2): yaw rate {t.psi_dot_rps:.4f} rad/s; M_r plant {M_lat:.4f}, "
+    """Table 2 values. Read isotropically (K_shear_lat = K_shear, Wong's 2-D theory), shear
+    build-up near the centre and the longitudinal slip the tracks need to drive the turn
+    (the friction is along the slip) make the lateral resistance ~16 % smaller than the
+    Coulomb M_r, and the plant matches the continuous 2-D law. With the default near-Coulomb
+    lateral modulus the plant comes within ~6 % of the paper's Coulomb M_r."""
+    p_iso = Params(gamma_deg=-90.0, K_shear_lat=0.01)
+    t, N, Mr_hand, Ms_hand, M_drive, M_lat = turn_in_place(p_iso, 1500.0, 6.0)
+    M2 = sum(track_yaw_moment_hand(p_iso, N, y, w, t.vx_mps, t.vy_mps, t.psi_dot_rps)
+             for y, w in ((p_iso.B / 2, t.omega1_rps), (-p_iso.B / 2, t.omega2_rps)))
+    print(f"\nturn (Table 2, isotropic K): yaw rate {t.psi_dot_rps:.4f} rad/s; M_r plant {M_lat:.4f}, "
           f"2-D law {-M2:.4f}, Coulomb {Mr_hand:.4f} (ratio {M_lat / Mr_hand:.3f}); seal "
           f"{-t.seal_mz_nm:.4f} hand {Ms_hand:.4f}; drive {M_drive:.4f} N m")
     assert M_lat == pytest.approx(-M2, rel=0.01)
     assert 0.75 < M_lat / Mr_hand < 0.95
     assert -t.seal_mz_nm == pytest.approx(Ms_hand, rel=0.01)
     # steady yaw: the driving moment balances track and seal resistance
+    assert M_drive == pytest.approx(-(t.mz_lat1_nm + t.mz_lat2_nm + t.seal_mz_nm), rel=1e-4)
+
+    t, N, Mr_hand, Ms_hand, M_drive, M_lat = turn_in_place(Params(gamma_deg=-90.0), 1500.0, 6.0)
+    print(f"turn (default K_shear_lat): M_r plant {M_lat:.4f}, Coulomb {Mr_hand:.4f} "
+          f"(ratio {M_lat / Mr_hand:.3f})")
+    assert 0.9 < M_lat / Mr_hand < 1.0
     assert M_drive == pytest.approx(-(t.mz_lat1_nm + t.mz_lat2_nm + t.seal_mz_nm), rel=1e-4)
 
 
