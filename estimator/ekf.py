@@ -81,7 +81,7 @@ def wrap(a: float) -> float:
     return (a + math.pi) % _TWO_PI - math.pi
 
 
-def f_state(x: np.ndarray, dt: float, vy_tau_s: float = 5.0) -> np.ndarray:
+def f_state(x: np.ndarray, dt: float, vy_tau_s: float = 10.0) -> np.ndarray:
     """The process model x' = f(x, dt)."""
     psi, v, w, vy = x[IPSI], x[IV], x[IW], x[IVY]
     pm = psi + 0.5 * w * dt
@@ -94,7 +94,7 @@ def f_state(x: np.ndarray, dt: float, vy_tau_s: float = 5.0) -> np.ndarray:
     return out
 
 
-def jacobian_f(x: np.ndarray, dt: float, vy_tau_s: float = 5.0) -> np.ndarray:
+def jacobian_f(x: np.ndarray, dt: float, vy_tau_s: float = 10.0) -> np.ndarray:
     """F = df/dx at x."""
     psi, v, w, vy = x[IPSI], x[IV], x[IW], x[IVY]
     pm = psi + 0.5 * w * dt
@@ -135,11 +135,14 @@ _H_GYRO = _E[IW] + _E[IB]
 _H_POS = _E[:2].copy()
 
 
+_KINDS = (UwbMeasurement, ImuMeasurement, EncoderMeasurement, PressureMeasurement)
+
+
 class UnicycleEKF(ExtendedKalmanFilter):
     """filterpy's EKF with the nonlinear unicycle prediction (predict_x overridden, F
     analytic) and a lean gated Joseph-form update for the scalar and 2-D measurements."""
 
-    def __init__(self, vy_tau_s: float = 5.0) -> None:
+    def __init__(self, vy_tau_s: float = 10.0) -> None:
         super().__init__(dim_x=NX, dim_z=2)
         self.vy_tau_s = vy_tau_s
 
@@ -301,6 +304,8 @@ class Estimator:
         self._out = None
 
     def update(self, m: Any) -> None:
+        if not isinstance(m, _KINDS):
+            raise TypeError(f"estimator cannot use a {type(m).__name__}")
         t = m.t_s
         self._out = None
         if t < self.t_h:

@@ -117,10 +117,11 @@ ESTIMATOR_SPECS: tuple[ParamSpec, ...] = (
        "that the filter does not carry as states (accelerometer bias: 2 mg is 0.12 deg; "
        "vibration; the IMU yaw's slow error), so P does not shrink below them: it keeps "
        "the heading sigma near 0.12 deg on a vertical wall. Chosen by the NEES test."),
-    _p("ekf_vy_sigma_mps", 0.02, "m/s", 1e-5, 10.0, "estimator",
-       "Stationary sigma of the lateral speed state (Gauss-Markov): vy = s0 psi_dot with "
-       "|s0| < 0.09 m and |psi_dot| < 0.25 rad/s at the paper's speeds."),
-    _p("ekf_vy_tau_s", 5.0, "s", 0.01, 1e4, "estimator", "Correlation time of the lateral speed state. Chosen."),
+    _p("ekf_vy_sigma_mps", 0.01, "m/s", 1e-5, 10.0, "estimator",
+       "Stationary sigma of the lateral speed state (Gauss-Markov): vy = s0 psi_dot, 0.014 m/s "
+       "for s0 = -0.07 m on the 0.375 m circle. Chosen by measurement: position RMSE on that "
+       "skidding circle 0.5-0.6 cm (0.02: 0.7-0.9 cm; no vy state: 5.6 cm)."),
+    _p("ekf_vy_tau_s", 10.0, "s", 0.01, 1e4, "estimator", "Correlation time of the lateral speed state. Chosen (as above)."),
     _p("ekf_q_pos_mps", 0.001, "m/s/sqrt(Hz)", 0.0, 10.0, "estimator",
        "Process noise on X, Y: what the model still leaves out (tag vibration, wall "
        "unevenness). Chosen."),

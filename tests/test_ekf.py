@@ -1,0 +1,315 @@
+"""The estimator: Jacobians, gating, blackout and health, delayed fusion, consistency, accuracy.
+
+Trajectories are generated kinematically here (straight line at 0.055 m/s, circle of
+R = 0.375 m at 0.075 m/s), passed through sitl.sensors.SensorSuite and fed to the
+estimator at the 100 Hz control tick.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from companion.messages import (EncoderMeasurement, Health, ImuMeasurement, PressureMeasurement,
+                                StateEstimate, UwbMeasurement)
+from estimator.ekf import (IB, IPSI, IV, IVY, IW, IX, IY, NX, Estimator, f_state, h_uwb_vel,
+                           jacobian_f, jacobian_uwb_vel, wrap)
+from sitl.sensors import SensorSuite
+
+R_SPROCKET, TREAD = 0.027, 0.3
+
+
+@dataclass
+class Truth:
+    t_s: float
+    x_m: float
+    y_m: float
+    psi_rad: float
+    vx_mps: float
+    vy_mps: float
+    psi_dot_rps: float
+    omega1_rps: float
+    omega2_rps: float
+    fan_rpm: float
+    dp_pa: float
+    ax_mps2: float
+    ay_mps2: float
+
+
+def truth_at(t, kind, s0=0.0):
+    """Kinematic truth. s0: lateral skid vy = s0 psi_dot (0 = pure unicycle)."""
+    if kind == "line":
+        v, w, psi = 0.055, 0.0, math.radians(30.0)
+        x, y = v * t * math.cos(psi), v * t * math.sin(psi)
+    elif kind == "circle":
+        v, R = 0.075, 0.375
+        w = v / R
+        psi = w * t
+        # with skid the centre moves on a circle of radius sqrt(v^2 + vy^2) / w
+        vy = s0 * w
+        x = (v * math.sin(psi) + vy * math.cos(psi) - vy) / w
+        y = (v * (1 - math.cos(psi)) + vy * math.sin(psi)) / w
+    else:
+        raise ValueError(kind)
+    vy = s0 * w
+    return Truth(t, x, y, wrap(psi), v, vy, w, (v - TREAD / 2 * w) / R_SPROCKET,
+                 (v + TREAD / 2 * w) / R_SPROCKET, 0.0, 3000.0, -vy * w, v * w)
+
+
+def simulate(kind="line", seed=0, T=30.0, sens=None, est=None, faults=(), s0=0.0, hook=None):
+    """Run sensors + estimator at 100 Hz. Returns per-tick arrays and the estimator."""
+    rng = np.random.default_rng(seed)
+    s = SensorSuite(None, rng, faults, imu_truth_accel="kinematic", **(sens or {}))
+    tr0 = truth_at(0.0, kind, s0)
+    e = Estimator(None, StateEstimate(0.0, tr0.x_m, tr0.y_m, tr0.psi_rad, tr0.vx_mps, tr0.psi_dot_rps),
+                  **(est or {}))
+    n = int(round(T / 0.01))
+    t_arr, err, health, nees3 = np.zeros(n + 1), np.zeros((n + 1, 3)), np.zeros(n + 1, int), np.zeros(n + 1)
+    for k in range(n + 1):
+        t = k * 0.01
+        tr = truth_at(t, kind, s0)
+        for m in s.poll(tr):
+            if hook is not None:
+                m = hook(m)
+                if m is None:
+                    continue
+            e.update(m)
+        e.predict(t)
+        o = e.estimate()
+        t_arr[k] = t
+        err[k] = (o.x_m - tr.x_m, o.y_m - tr.y_m, wrap(o.psi_rad - tr.psi_rad))
+        health[k] = int(o.health)
+        th, xh, Ph = e.horizon()
+        trh = truth_at(max(th, 0.0), kind, s0)
+        d = np.array([xh[IX] - trh.x_m, xh[IY] - trh.y_m, wrap(xh[IPSI] - trh.psi_rad)])
+        nees3[k] = d @ np.linalg.solve(Ph[:3, :3], d)
+    return t_arr, err, health, nees3, e
+
+
+def rmse_pos(err, k0=0):
+    return math.sqrt(np.mean(err[k0:, 0] ** 2 + err[k0:, 1] ** 2))
+
+
+def rmse_psi_deg(err, k0=0):
+    return math.degrees(math.sqrt(np.mean(err[k0:, 2] ** 2)))
+
+
+# --- Jacobians ---------------------------------------------------------------------------
+def numjac(fun, x, eps=1e-6):
+    f0 = fun(x)
+    J = np.zeros((len(f0), len(x)))
+    for i in range(len(x)):
+        dx = np.zeros(len(x))
+        dx[i] = eps
+        J[:, i] = (fun(x + dx) - fun(x - dx)) / (2 * eps)
+    return J
+
+
+@pytest.mark.parametrize("dt", [0.001, 0.01, 0.1, 0.5])
+def test_process_jacobian_matches_finite_differences(dt):
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        x = rng.normal(size=NX) * np.array([1, 1, 3, 0.2, 0.5, 0.01, 0.05])
+        F = jacobian_f(x, dt, 5.0)
+        assert np.allclose(F, numjac(lambda z: f_state(z, dt, 5.0), x), atol=1e-8)
+
+
+def test_uwb_velocity_jacobian_matches_finite_differences():
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        x = rng.normal(size=NX)
+        assert np.allclose(jacobian_uwb_vel(x), numjac(h_uwb_vel, x), atol=1e-8)
+
+
+def test_filterpy_predict_uses_nonlinear_model():
+    e = Estimator(None, StateEstimate(0.0, 0.0, 0.0, 0.0, 0.1, 0.5))
+    x0 = e.ekf.x.copy()
+    e.ekf.Q = np.zeros((NX, NX))
+    e.ekf.predict(0.01)
+    assert np.allclose(e.ekf.x, f_state(x0, 0.01, e.p.ekf_vy_tau_s))
+    assert np.allclose(e.ekf.F, jacobian_f(x0, 0.01, e.p.ekf_vy_tau_s))
+
+
+# --- repeatability, reset, bookkeeping ------------------------------------------------------
+def test_seeded_repeatability():
+    a = simulate("circle", seed=5, T=5.0)
+    b = simulate("circle", seed=5, T=5.0)
+    c = simulate("circle", seed=6, T=5.0)
+    assert np.array_equal(a[1], b[1])
+    assert not np.array_equal(a[1], c[1])
+    assert a[4].stats == b[4].stats
+
+
+def test_reset_and_api():
+    e = Estimator(None, (1.0, 2.0, 0.5), t_s=3.0)
+    o = e.estimate()
+    assert (o.t_s, o.x_m, o.y_m, o.psi_rad, o.health) == (3.0, 1.0, 2.0, 0.5, Health.OK)
+    assert e.covariance.shape == (NX, NX)
+    e.reset(StateEstimate(10.0, -1.0, 0.5, 4.0, 0.05, 0.0, pos_sigma_m=0.2), None)
+    o = e.estimate()
+    assert o.t_s == 10.0 and o.x_m == -1.0 and o.psi_rad == pytest.approx(wrap(4.0))
+    assert o.pos_sigma_m == pytest.approx(0.2)
+    e.update(PressureMeasurement(10.0, 2000.0))
+    e.predict(10.2)
+    assert e.last_dp_pa == 2000.0
+    with pytest.raises(TypeError):
+        e.update("not a measurement")
+
+
+def test_pressure_freeze_flag():
+    e = Estimator(None, (0.0, 0.0, 0.0), ekf_delay_s=0.0)
+    for k in range(30):
+        e.update(PressureMeasurement(k * 0.02, 3000.0 + (k % 2) * 0.4))
+        e.predict(k * 0.02)
+    assert not e.baro_frozen
+    for k in range(30, 60):
+        e.update(PressureMeasurement(k * 0.02, 3000.0))
+        e.predict(k * 0.02)
+    assert e.baro_frozen
+
+
+def test_covariance_symmetric_positive_after_run():
+    *_, e = simulate("circle", seed=1, T=10.0)
+    P = e.ekf.P
+    assert np.array_equal(P, P.T)
+    assert np.all(np.linalg.eigvalsh(P) > 0.0)
+    assert np.all(np.linalg.eigvalsh(e.covariance) > 0.0)
+
+
+def test_heading_wraps_through_pi():
+    """Heading west (psi = +-pi): yaw and gravity innovations must wrap."""
+    e = Estimator(None, StateEstimate(0.0, 0.0, 0.0, math.pi - 0.01, 0.05, 0.02), ekf_delay_s=0.0)
+    g = 9.81
+    for k in range(1, 301):
+        t = k * 0.01
+        psi = wrap(math.pi - 0.01 + 0.02 * t)
+        e.update(ImuMeasurement(t, psi, 0.02, g * math.sin(psi), g * math.cos(psi) + 0.05 * 0.02, 0.0))
+        e.predict(t)
+        assert abs(wrap(e.estimate().psi_rad - psi)) < math.radians(0.5)
+    assert e.stats["yaw_rejected"] == 0 and e.stats["acc_rejected"] == 0
+
+
+def test_gravity_heading_skipped_on_horizontal_surfaces():
+    for gamma, fused in ((0.0, True), (60.0, True), (80.0, False), (90.0, False), (-90.0, False)):
+        *_, e = simulate("line", T=2.0, sens=dict(gamma_deg=gamma), est=dict(gamma_deg=gamma))
+        assert (e.stats["acc_fused"] > 0) == fused, gamma
+        if not fused:
+            assert e.stats["acc_skipped"] > 0
+
+
+def test_late_measurement_fused_at_horizon_or_dropped():
+    e = Estimator(None, (0.0, 0.0, 0.0), ekf_delay_s=0.1)
+    e.predict(1.0)  # horizon at 0.9
+    e.update(UwbMeasurement(0.8, 0.01, 0.0))
+    assert e.stats["late"] == 1
+    e.update(UwbMeasurement(0.2, 0.01, 0.0))
+    assert e.stats["dropped_late"] == 1
+
+
+# --- gating ----------------------------------------------------------------------------
+def test_gating_rejects_half_metre_outliers():
+    """25 samples in a row moved by 0.5 m: the estimate must end where it would have, had
+    those samples simply been lost."""
+    sens = dict(uwb_outlier_prob=0.0)
+
+    def hook_bad(m):
+        if isinstance(m, UwbMeasurement) and 10.0 <= m.t_s < 10.5:
+            return UwbMeasurement(m.t_s, m.x_m + 0.5, m.y_m, sigma_m=m.sigma_m)
+        return m
+
+    def hook_lost(m):
+        return None if isinstance(m, UwbMeasurement) and 10.0 <= m.t_s < 10.5 else m
+
+    ref = simulate("line", seed=2, T=12.0, sens=sens, hook=hook_lost)
+    bad = simulate("line", seed=2, T=12.0, sens=sens, hook=hook_bad)
+    moved = np.hypot(bad[1][:, 0] - ref[1][:, 0], bad[1][:, 1] - ref[1][:, 1])
+    assert moved.max() < 0.01
+    assert bad[4].stats["uwb_rejected"] >= ref[4].stats["uwb_rejected"] + 25
+    # and a single one, well converged
+    e = bad[4]
+    before = e.estimate()
+    e.update(UwbMeasurement(e.t_h + 0.01, before.x_m + 0.5, before.y_m))
+    e.predict(e.t_now + 0.02)
+    after = e.estimate()
+    assert math.hypot(after.x_m - before.x_m - 0.055 * 0.02 * math.cos(math.radians(30)),
+                      after.y_m - before.y_m - 0.055 * 0.02 * math.sin(math.radians(30))) < 0.01
+
+
+def test_default_outliers_are_gated_and_counted():
+    *_, e = simulate("circle", seed=3, T=20.0)
+    n = e.stats["uwb_fused"] + e.stats["uwb_rejected"]
+    assert 0.01 < e.stats["uwb_rejected"] / n < 0.06  # 2% outliers + a few tail rejections
+    assert e.stats["uwb_resets"] == 0
+
+
+# --- blackout and health -----------------------------------------------------------------
+@pytest.mark.parametrize("kind", ["line", "circle"])
+def test_uwb_blackout_degrades_then_recovers(kind):
+    t0, dur = 10.0, 3.0
+    t, err, health, _, e = simulate(kind, seed=4, T=18.0, sens=dict(uwb_blackout_t_s=t0, uwb_blackout_s=dur))
+    pos = np.hypot(err[:, 0], err[:, 1])
+    assert pos.max() < 0.10
+    during = (t >= t0 + e.p.ekf_uwb_timeout_s + 0.2) & (t < t0 + dur)
+    assert np.all(health[during] == Health.DEGRADED)
+    assert np.all(health[t < t0] == Health.OK)
+    recovered = t[(t > t0 + dur) & (health == Health.OK)]
+    assert recovered.size and recovered[0] < t0 + dur + 2.0
+    assert np.all(health[t >= recovered[0]] == Health.OK)
+
+
+def test_imu_timeout_degrades_and_long_uwb_loss_fails():
+    e = Estimator(None, (0.0, 0.0, 0.0))
+    e.predict(0.5)
+    h, why = e.health()
+    assert h == Health.DEGRADED and set(why) == {"imu", "enc"}
+    e.predict(600.0)  # no aiding at all for 10 min: the covariance says so
+    assert e.estimate().health == Health.FAILED
+
+
+# --- delayed measurements -----------------------------------------------------------------
+def test_delay_compensation_beats_fusing_as_current():
+    """UWB arrives 50-100 ms after its stamp. The delayed-horizon filter fuses it at its
+    time; a filter with no horizon (ekf_delay_s = 0) fuses it as if current."""
+    sens = dict(uwb_sigma_m=0.02, uwb_latency_s=0.15, uwb_latency_jitter_s=0.05, uwb_outlier_prob=0.0,
+                enc_dropout_prob=1.0)  # no encoders: speed comes from UWB, so timing matters
+    res = {}
+    for name, est in (("comp", dict(ekf_delay_s=0.2)), ("naive", dict(ekf_delay_s=0.0, ekf_late_max_s=1.0))):
+        r = [rmse_pos(simulate(kind, seed=s, T=20.0, sens=sens, est=est)[1], 500)
+             for kind in ("line", "circle") for s in (0, 1)]
+        res[name] = r
+    assert all(c < n for c, n in zip(res["comp"], res["naive"])), res
+    assert np.mean(res["comp"]) < 0.7 * np.mean(res["naive"]), res
+
+
+# --- consistency and accuracy ---------------------------------------------------------------
+# The consistency test gives the filter the errors the sensors really make (white noise,
+# gyro bias random walk, no unmodelled biases) and a process noise that fits a kinematic
+# trajectory; the accuracy test runs the defaults against the full sensor models.
+MATCHED_SENS = dict(imu_yaw_bias_sigma_rad=0.0, imu_acc_bias_sigma_mps2=0.0, uwb_outlier_prob=0.0)
+MATCHED_EST = dict(ekf_enc_slip_frac=0.0, ekf_enc_sigma_mps=0.001, ekf_q_accel_mps2=0.001,
+                   ekf_q_yaw_acc_rps2=0.002, ekf_q_pos_mps=1e-4, ekf_vy_sigma_mps=5e-4,
+                   ekf_q_psi_rad_rts=5e-4, ekf_acc_sigma_mps2=0.02, ekf_yaw_sigma_rad=math.radians(0.2))
+
+
+@pytest.mark.parametrize("kind", ["line", "circle"])
+def test_nees_within_chi2_band(kind):
+    runs, n = 8, 3
+    per_run = [simulate(kind, seed=s, T=20.0, sens=MATCHED_SENS, est=MATCHED_EST)[3][300:].mean()
+               for s in range(runs)]
+    lo, hi = chi2.ppf([0.025, 0.975], runs * n) / runs
+    mean = float(np.mean(per_run))
+    assert lo <= mean <= hi, (mean, lo, hi, per_run)
+
+
+@pytest.mark.parametrize("kind,s0", [("line", 0.0), ("circle", 0.0), ("circle", -0.07)])
+def test_accuracy_with_default_parameters(kind, s0):
+    """Full sensor models (5 cm UWB with 2% outliers and 50-100 ms delay, IMU yaw with a
+    slow 1.5 deg error, accelerometer bias, gyro bias); s0 adds the lateral skid of a
+    skid-steered turn (vy = s0 psi_dot), which the unicycle alone would miss."""
+    for seed in (0, 1):
+        t, err, health, _, e = simulate(kind, seed=seed, T=30.0, s0=s0)
+        assert rmse_pos(err, 200) <= 0.025
+        assert rmse_psi_deg(err, 200) <= 1.0
+        assert np.all(health[200:] == Health.OK)
