@@ -162,6 +162,27 @@ class RobotModel:
         lim = 0.5 * self.l
         return lim if s0 > lim else -lim if s0 < -lim else s0
 
+    def sideslip(self, psi: float, v: float, psi_dot: float, dp: float) -> float:
+        """Sideslip angle beta (rad) of the centre while turning: the kinematics of eq. 11
+        give a lateral velocity vy = s0 psi_dot, so the centre moves at beta = atan2(s0 psi_dot,
+        v) to the heading. On a wall s0 follows the lateral balance (s0_balance) and beta
+        reaches about 9 deg on the paper's circle when heading sideways."""
+        fn1, fn2 = self.normal_loads(dp, psi)
+        s0 = self.s0_balance(psi, v, psi_dot, max(fn1, 0.0) + max(fn2, 0.0))
+        return math.atan2(s0 * psi_dot, v) if v > 0.0 else 0.0
+
+    def heading_for_course(self, course: float, v: float, psi_dot: float, dp: float | None = None) -> float:
+        """The heading psi at which the robot's centre moves along ``course`` (rad) at speed v
+        and yaw rate psi_dot: psi = course - beta(psi), solved by fixed point. dp defaults to
+        the paper's set-point Ks dp_min at that heading."""
+        psi = course
+        if psi_dot == 0.0 or v <= 0.0:
+            return psi
+        for _ in range(4):
+            p_dp = self.p.Ks * self.dp_min(psi) if dp is None else dp
+            psi = course - self.sideslip(psi, v, psi_dot, p_dp)
+        return psi
+
     def seal_drag(self, dp: float, v: float, psi_dot: float, vy: float = 0.0) -> tuple[float, float, float]:
         """(D_x, D_y, M_seal): the seal's longitudinal and lateral drag (N) and its yaw moment
         (N m), all against the motion. The seal slides in translation (v, vy) and rotation at

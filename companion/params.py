@@ -151,6 +151,11 @@ SPECS: tuple[ParamSpec, ...] = (
        "|ey| at which the lateral error is fully 'big' (NB/PB). Chosen: the paper's 0.2 m offset."),
     _p("fuzzy_epsi_range_deg", 30.0, "deg", 0.1, 180.0, "control",
        "|e_psi| at which the heading error is fully 'big'. Chosen."),
+    _p("twist_Ki", 2.0, "1/s", 0.0, 100.0, "control",
+       "Integral gain on the twist error, added to the track speed targets (beyond the paper: "
+       "its slip inversion ignores lateral sliding in a skid turn). 0 = the paper's FLCT."),
+    _p("twist_int_max", 0.05, "m/s", 0.0, 1.0, "control",
+       "Limit of the twist integral's contribution to a track speed target."),
     _p("v_max_mps", 0.3, "m/s", 0.01, 5.0, "control",
        "Limit on the desired forward speed of the twist law. Chosen: below the sprocket limit."),
     _p("yaw_rate_max_rps", 1.0, "rad/s", 0.01, 20.0, "control", "Limit on the desired yaw rate. Chosen."),

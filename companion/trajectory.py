@@ -30,6 +30,19 @@ def tracking_errors(est: StateEstimate, ref: Reference) -> tuple[float, float, f
     return c * dx + s * dy, -s * dx + c * dy, wrap_pi(ref.psi_rad - est.psi_rad)
 
 
+def drivable_reference(ref: Reference, model: RobotModel) -> Reference:
+    """The reference with psi_r set to the heading the robot must have to move along the
+    path: on a wall a turning skid-steered robot slides sideways at vy = s0 psi_dot (the
+    paper's eq. 11), so its heading leads the path tangent by the sideslip angle. On straight
+    segments (psi_dot_r = 0) psi_r is the tangent. Everything downstream (controllers,
+    metrics) tracks this reference."""
+    if ref.psi_dot_rps == 0.0 or ref.v_mps <= 0.0:
+        return ref
+    psi = model.heading_for_course(ref.psi_rad, ref.v_mps, ref.psi_dot_rps)
+    return Reference(ref.t_s, ref.x_m, ref.y_m, psi, ref.v_mps, ref.psi_dot_rps, ref.a_mps2,
+                     ref.psi_ddot_rps2)
+
+
 def _clip(x: float, lim: float) -> float:
     return lim if x > lim else -lim if x < -lim else x
 
@@ -75,12 +88,15 @@ class FLCT:
         self._ev_rate = (_RateFilter(0.05), _RateFilter(0.05))
         self._s0_rate = _RateFilter(0.1)
         self._t_prev: float | None = None
+        self._z_v = 0.0  # integral of the twist error (m and rad), see update()
+        self._z_w = 0.0
         self.last_accel_demand = 0.0  # longitudinal acceleration asked (m/s^2), for the suction
 
     def reset(self) -> None:
         for f in (*self._ev_rate, self._s0_rate):
             f.reset()
         self._t_prev = None
+        self._z_v = self._z_w = 0.0
 
     def update(self, est: StateEstimate, ref: Reference, dp_pa: float) -> tuple[TrackCommand, TrackingErrors]:
         p, mdl = self.p, self.model
@@ -126,12 +142,21 @@ class FLCT:
         self.last_accel_demand = u_v
 
         # Inverse slip law: the sprocket speed giving the desired track speed at that slip.
+        # Beyond the paper: the slip law knows only longitudinal slip, but in a skid turn
+        # the tracks also slide sideways and deliver less than Wong's longitudinal force,
+        # so the twist lags by tens of percent. An integral of the twist error on the
+        # track speed targets (gain twist_Ki, frozen while saturated) removes that lag.
         i1, sat1 = mdl.slip_for_force(f1, fn1)
         i2, sat2 = mdl.slip_for_force(f2, fn2)
-        om1 = _sprocket_speed(v_d - hb * w_d, i1, p.r)
-        om2 = _sprocket_speed(v_d + hb * w_d, i2, p.r)
+        v_t = v_d + p.twist_Ki * self._z_v
+        w_t = w_d + p.twist_Ki * self._z_w
+        om1 = _sprocket_speed(v_t - hb * w_t, i1, p.r)
+        om2 = _sprocket_speed(v_t + hb * w_t, i2, p.r)
         lim = p.motor_omega_max_rps
         sat = sat1 or sat2 or abs(om1) > lim or abs(om2) > lim
+        if not sat:
+            self._z_v = _clip(self._z_v + e_v * dt, p.twist_int_max / max(p.twist_Ki, 1e-9))
+            self._z_w = _clip(self._z_w + e_w * dt, p.twist_int_max / max(p.twist_Ki, 1e-9) / hb)
         cmd = TrackCommand(est.t_s, _clip(om1, lim), _clip(om2, lim), f1, f2, sat)
         return cmd, TrackingErrors(est.t_s, ex, ey, epsi, (ky, kpsi, kp))
 

@@ -79,7 +79,8 @@ NAUX = 7
 #             the fall itself.
 #  detached - Fp - G sin(gamma) <= 0: the tracks carry nothing (ceiling, or dp collapsed).
 #  slid     - the centre's velocity differs from the tracks' kinematic velocity
-#             r (omega1 + omega2) / 2 along the heading by more than SLID_SPEED_MPS for
+#             r (omega1 + omega2) / 2 along the heading (lateral speed counted only beyond
+#             the (l/2)|psi_dot| a skid turn explains) by more than SLID_SPEED_MPS for
 #             SLID_TIME_S without a break; stamped when the SLID_TIME_S is complete.
 EVENT_NAMES = ("tipped", "detached", "slid")
 _EVENT_IDX = (A_EV_TIP, A_EV_DET, A_EV_SLID)
@@ -453,7 +454,11 @@ def _kernel(s, aux, out, pv, xt, seal, cmd1, cmd2, fan_cmd, n_steps, dt):  # noq
 
         # --- events -----------------------------------------------------------------------
         vk = 0.5 * r * (s[IOM1] + s[IOM2])  # tracks' kinematic speed along the heading
-        verr = math.sqrt((vx - vk) ** 2 + vy * vy)  # same as in the wall frame (rotation)
+        # A skid turn moves the centre sideways at vy = s0 wz with the rotation centre on the
+        # tracks (|s0| <= l/2): that is steering, not sliding. Only lateral speed beyond
+        # what such a turn explains counts, plus any longitudinal departure from the tracks.
+        vy_excess = max(abs(vy) - half * abs(wz), 0.0)
+        verr = math.sqrt((vx - vk) ** 2 + vy_excess * vy_excess)
         if tipped and aux[A_EV_TIP] < 0.0:
             aux[A_EV_TIP] = t_now
         if detached and aux[A_EV_DET] < 0.0:
