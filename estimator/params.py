@@ -112,11 +112,12 @@ ESTIMATOR_SPECS: tuple[ParamSpec, ...] = (
        "braking only slowly; the encoders carry fast speed changes)."),
     _p("ekf_q_yaw_acc_rps2", 0.05, "rad/s^2/sqrt(Hz)", 0.0, 100.0, "estimator",
        "Process noise: white yaw acceleration driving psi_dot. Chosen."),
-    _p("ekf_q_psi_rad_rts", 0.015, "rad/sqrt(s)", 0.0, 10.0, "estimator",
+    _p("ekf_q_psi_rad_rts", 0.03, "rad/sqrt(s)", 0.0, 10.0, "estimator",
        "Heading random walk. Stands for the slowly varying errors of the heading references "
        "that the filter does not carry as states (accelerometer bias: 2 mg is 0.12 deg; "
        "vibration; the IMU yaw's slow error), so P does not shrink below them: it keeps "
-       "the heading sigma near 0.12 deg on a vertical wall. Chosen by the NEES test."),
+       "the heading sigma near 0.17 deg on a vertical wall. Chosen by the NEES test at the "
+       "full sensor models (pose NEES mean 3.1-3.8 over 8 runs; 0.015 gave 4.0-5.1)."),
     _p("ekf_vy_sigma_mps", 0.01, "m/s", 1e-5, 10.0, "estimator",
        "Stationary sigma of the lateral speed state (Gauss-Markov): vy = s0 psi_dot, 0.014 m/s "
        "for s0 = -0.07 m on the 0.375 m circle. Chosen by measurement: position RMSE on that "

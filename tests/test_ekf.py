@@ -303,6 +303,16 @@ def test_nees_within_chi2_band(kind):
     assert lo <= mean <= hi, (mean, lo, hi, per_run)
 
 
+@pytest.mark.parametrize("kind", ["line", "circle"])
+def test_nees_within_chi2_band_at_defaults_with_full_sensor_models(kind):
+    """The defaults against everything the sensors do, biases and outliers included."""
+    runs, n = 8, 3
+    per_run = [simulate(kind, seed=s, T=20.0)[3][300:].mean() for s in range(runs)]
+    lo, hi = chi2.ppf([0.025, 0.975], runs * n) / runs
+    mean = float(np.mean(per_run))
+    assert lo <= mean <= hi, (mean, lo, hi, per_run)
+
+
 @pytest.mark.parametrize("kind,s0", [("line", 0.0), ("circle", 0.0), ("circle", -0.07)])
 def test_accuracy_with_default_parameters(kind, s0):
     """Full sensor models (5 cm UWB with 2% outliers and 50-100 ms delay, IMU yaw with a
