@@ -40,8 +40,10 @@ Measurements (each scalar or 2-D, Joseph-form update, P symmetrised after each):
   state: at the set-point pressure Wong's law gives at most ~7% slip (heading up) and it
   changes sign with heading, so a random-walk state would lag every turn; it is
   observable only from UWB while moving, which already corrects the position directly.
-  Its effect is modelled as noise (ekf_enc_slip_frac v) instead; over a 3 s UWB blackout
-  at 0.055 m/s it is at most ~1 cm. The track difference is not used for yaw rate
+  Its effect is modelled as noise (ekf_enc_slip_frac v) instead. MEASURED against
+  sitl/plant.py heading up at 2 rad/s (true slip 5.6%): the 50 Hz encoders pin v, so the
+  position lags 1.4 cm along track (RMSE 1.6 cm; 0.6 cm with ekf_enc_scale = 0.944).
+  A slip state (or a slip model from the track loads) is the next thing to earn its place. The track difference is not used for yaw rate
   (skid steering: the kinematic yaw rate r(w2-w1)/B is far from the true one).
 
 Late measurements: the PX4 EKF2 / ArduPilot EKF3 design. Every measurement is buffered
