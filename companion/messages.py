@@ -65,6 +65,7 @@ class StateEstimate:
     health: Health = Health.OK
     pos_sigma_m: float = 0.0  # 1-sigma horizontal position uncertainty
     psi_sigma_rad: float = 0.0
+    vy_mps: float = 0.0  # lateral speed, body y: a turning skid-steered robot slides sideways
 
 
 # --- mission -> controllers ----------------------------------------------------------------

@@ -162,14 +162,43 @@ class RobotModel:
         lim = 0.5 * self.l
         return lim if s0 > lim else -lim if s0 < -lim else s0
 
+    def lateral_load(self, fn1: float, fn2: float, f1: float = 0.0, f2: float = 0.0) -> float:
+        """The normal load (N) whose lateral friction mu_t is still free when the tracks also
+        deliver longitudinal forces f1, f2: Coulomb friction shares one budget between the
+        two directions, so each track's lateral share shrinks as sqrt(1 - (F_k / mu F_Nk)^2)
+        (a friction ellipse). With no longitudinal force it is F_N1 + F_N2."""
+        total = 0.0
+        for fn, f in ((fn1, f1), (fn2, f2)):
+            if fn > 0.0:
+                u = f / (self.mu * fn)
+                total += fn * math.sqrt(max(1.0 - u * u, 0.01))
+        return total
+
+    def steady_track_forces(self, psi: float, v: float, psi_dot: float, dp: float,
+                            s0: float) -> tuple[float, float]:
+        """Tractive forces (F1, F2) that hold a constant twist (v, psi_dot) at heading psi:
+        the reduced dynamics with v_dot = 0 solved for tau."""
+        d = self.reduced_dynamics(psi, v, psi_dot, s0, 0.0, dp)
+        rhs0 = d.C[0][1] * psi_dot + d.F1[0] + d.F2[0] + d.G[0] + d.S[0]
+        rhs1 = d.C[1][0] * v + d.F1[1] + d.F2[1] + d.G[1] + d.S[1]
+        hb = 0.5 * self.B
+        return 0.5 * (rhs0 - rhs1 / hb), 0.5 * (rhs0 + rhs1 / hb)
+
     def sideslip(self, psi: float, v: float, psi_dot: float, dp: float) -> float:
-        """Sideslip angle beta (rad) of the centre while turning: the kinematics of eq. 11
+        """Sideslip angle beta (rad) of the centre in a steady turn: the kinematics of eq. 11
         give a lateral velocity vy = s0 psi_dot, so the centre moves at beta = atan2(s0 psi_dot,
-        v) to the heading. On a wall s0 follows the lateral balance (s0_balance) and beta
-        reaches about 9 deg on the paper's circle when heading sideways."""
+        v) to the heading. On a wall s0 follows the lateral balance (s0_balance) with the
+        lateral friction the tracks' own traction leaves free (lateral_load); beta reaches
+        about 9 deg on the paper's circle heading sideways, more heading down where the
+        tracks brake."""
+        if v <= 0.0:
+            return 0.0
         fn1, fn2 = self.normal_loads(dp, psi)
         s0 = self.s0_balance(psi, v, psi_dot, max(fn1, 0.0) + max(fn2, 0.0))
-        return math.atan2(s0 * psi_dot, v) if v > 0.0 else 0.0
+        for _ in range(3):
+            f1, f2 = self.steady_track_forces(psi, v, psi_dot, dp, s0)
+            s0 = self.s0_balance(psi, v, psi_dot, self.lateral_load(fn1, fn2, f1, f2))
+        return math.atan2(s0 * psi_dot, v)
 
     def heading_for_course(self, course: float, v: float, psi_dot: float, dp: float | None = None) -> float:
         """The heading psi at which the robot's centre moves along ``course`` (rad) at speed v

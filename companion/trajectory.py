@@ -30,17 +30,66 @@ def tracking_errors(est: StateEstimate, ref: Reference) -> tuple[float, float, f
     return c * dx + s * dy, -s * dx + c * dy, wrap_pi(ref.psi_rad - est.psi_rad)
 
 
-def drivable_reference(ref: Reference, model: RobotModel) -> Reference:
-    """The reference with psi_r set to the heading the robot must have to move along the
-    path: on a wall a turning skid-steered robot slides sideways at vy = s0 psi_dot (the
-    paper's eq. 11), so its heading leads the path tangent by the sideslip angle. On straight
-    segments (psi_dot_r = 0) psi_r is the tangent. Everything downstream (controllers,
-    metrics) tracks this reference."""
-    if ref.psi_dot_rps == 0.0 or ref.v_mps <= 0.0:
-        return ref
-    psi = model.heading_for_course(ref.psi_rad, ref.v_mps, ref.psi_dot_rps)
-    return Reference(ref.t_s, ref.x_m, ref.y_m, psi, ref.v_mps, ref.psi_dot_rps, ref.a_mps2,
-                     ref.psi_ddot_rps2)
+class DrivableReference:
+    """Turns a path reference into the one the robot can drive: psi_r set to the heading at
+    which the robot's centre moves along the path, and psi_dot_r to its rate.
+
+    On a wall a turning skid-steered robot slides sideways at vy = s0 psi_dot (the paper's
+    eq. 11, s0 from the lateral balance), so its heading differs from the path tangent by
+    the sideslip angle beta, which changes with the heading itself (about +-13 deg on the
+    paper's circle). psi_r = H(course) with H the fixed point of psi = course - beta(psi),
+    and psi_dot_r = H'(course) * course_rate. On straight segments the reference is the
+    path's own. H is tabulated once per (speed, turn rate) over the course angle: solving it
+    costs ~40 ms, the lookup ~2 us.
+    """
+
+    N_TABLE = 360
+    S0_GAIN = 0.1  # per call: a 0.1 s low-pass on the model's s0 error at 100 Hz
+
+    def __init__(self, model: RobotModel) -> None:
+        self.model = model
+        self._tables: dict[tuple[float, float], list[float]] = {}
+        self._s0_bias = 0.0  # learnt error of the model's s0 (m), measured minus model
+
+    def _table(self, v: float, w: float) -> list[float]:
+        key = (round(v, 9), round(w, 9))
+        tab = self._tables.get(key)
+        if tab is None:
+            n = self.N_TABLE
+            # Tabulate the offset H(course) - course over one turn of the course angle.
+            tab = [wrap_pi(self.model.heading_for_course(2.0 * math.pi * k / n, v, w) - 2.0 * math.pi * k / n)
+                   for k in range(n + 1)]
+            self._tables[key] = tab
+        return tab
+
+    def __call__(self, ref: Reference, est: StateEstimate | None = None) -> Reference:
+        if ref.psi_dot_rps == 0.0 or ref.v_mps <= 0.0:
+            return ref
+        tab = self._table(ref.v_mps, ref.psi_dot_rps)
+        n = self.N_TABLE
+        u = (ref.psi_rad % (2.0 * math.pi)) / (2.0 * math.pi) * n
+        k = min(int(u), n - 1)
+        a = u - k
+        offset = tab[k] + a * (tab[k + 1] - tab[k])
+        slope = (tab[k + 1] - tab[k]) * n / (2.0 * math.pi)  # d(offset)/d(course)
+        if est is not None and abs(est.psi_dot_rps) > 0.25 * abs(ref.psi_dot_rps):
+            # The model's sideslip misses the coupling of traction and lateral friction in a
+            # skid turn (a few degrees where the tracks brake or pull hard). Measure the
+            # centre-of-rotation shift s0 = vy / psi_dot and learn the model's error in it
+            # (low-passed), then apply model + correction at the reference twist. Using the
+            # measured sideslip itself would feed back the robot's own yaw rate (beta grows
+            # with psi_dot) and oscillate where s0 < 0; low-passing s0 alone lags the fast
+            # change of s0 with heading that the model does capture.
+            to_s0 = ref.v_mps / ref.psi_dot_rps
+            s0_model = math.tan(-offset) * to_s0
+            s0 = est.vy_mps / est.psi_dot_rps
+            lim = 0.5 * self.model.l
+            s0 = lim if s0 > lim else -lim if s0 < -lim else s0
+            self._s0_bias += self.S0_GAIN * (s0 - s0_model - self._s0_bias)
+            s0_use = s0_model + self._s0_bias
+            offset = -math.atan2(s0_use, to_s0)
+        return Reference(ref.t_s, ref.x_m, ref.y_m, ref.psi_rad + offset, ref.v_mps,
+                         ref.psi_dot_rps * (1.0 + slope), ref.a_mps2, ref.psi_ddot_rps2)
 
 
 def _clip(x: float, lim: float) -> float:
@@ -90,6 +139,7 @@ class FLCT:
         self._t_prev: float | None = None
         self._z_v = 0.0  # integral of the twist error (m and rad), see update()
         self._z_w = 0.0
+        self._f_prev = (0.0, 0.0)
         self.last_accel_demand = 0.0  # longitudinal acceleration asked (m/s^2), for the suction
 
     def reset(self) -> None:
@@ -97,6 +147,7 @@ class FLCT:
             f.reset()
         self._t_prev = None
         self._z_v = self._z_w = 0.0
+        self._f_prev = (0.0, 0.0)
 
     def update(self, est: StateEstimate, ref: Reference, dp_pa: float) -> tuple[TrackCommand, TrackingErrors]:
         p, mdl = self.p, self.model
@@ -127,8 +178,9 @@ class FLCT:
 
         # Computed torque on the reduced model, at the measured pressure.
         fn1, fn2 = mdl.normal_loads(dp_pa, est.psi_rad)
-        fn_sum = max(fn1, 0.0) + max(fn2, 0.0)
-        s0 = mdl.s0_balance(est.psi_rad, v, w, fn_sum)
+        # s0 from the lateral balance, with the lateral friction the last tick's traction
+        # left free (one tick old: the forces depend on s0 in turn).
+        s0 = mdl.s0_balance(est.psi_rad, v, w, mdl.lateral_load(fn1, fn2, self._f_prev[0], self._f_prev[1]))
         s0_dot = self._s0_rate.update(s0, dt)
         d = mdl.reduced_dynamics(est.psi_rad, v, w, s0, s0_dot, dp_pa)
         rhs0 = (d.M[0][0] * u_v + d.M[0][1] * u_w + d.C[0][0] * v + d.C[0][1] * w
@@ -139,6 +191,7 @@ class FLCT:
         # B_bar = [[1, 1], [-B/2, B/2]]: F1 + F2 = rhs0, (B/2)(F2 - F1) = rhs1.
         f1 = 0.5 * (rhs0 - rhs1 / hb)
         f2 = 0.5 * (rhs0 + rhs1 / hb)
+        self._f_prev = (f1, f2)
         self.last_accel_demand = u_v
 
         # Inverse slip law: the sprocket speed giving the desired track speed at that slip.

@@ -462,7 +462,8 @@ class Estimator:
         self._out_P = P
         health, _ = self.health()
         self._out = StateEstimate(t_end, X, Y, wrap(psi), v, w, health,
-                                  math.sqrt(0.5 * (P[IX, IX] + P[IY, IY])), math.sqrt(P[IPSI, IPSI]))
+                                  math.sqrt(0.5 * (P[IX, IX] + P[IY, IY])), math.sqrt(P[IPSI, IPSI]),
+                                  vy)
 
     def estimate(self) -> StateEstimate:
         if self._out is None:

@@ -21,7 +21,7 @@ from companion.messages import Health, StateEstimate
 from companion.model import RobotModel
 from companion.params import Params
 from companion.suction import SuctionController
-from companion.trajectory import make_controller, tracking_errors
+from companion.trajectory import DrivableReference, make_controller, tracking_errors
 from sitl.metrics import pressure_metrics, tracking_metrics
 from sitl.plant import Plant
 from sitl.scenario import Scenario
@@ -44,7 +44,8 @@ class RunResult:
 
 def truth_estimate(tr) -> StateEstimate:
     """What a perfect estimator would say: the plant's true pose and twist."""
-    return StateEstimate(tr.t_s, tr.x_m, tr.y_m, tr.psi_rad, tr.vx_mps, tr.psi_dot_rps, Health.OK)
+    return StateEstimate(tr.t_s, tr.x_m, tr.y_m, tr.psi_rad, tr.vx_mps, tr.psi_dot_rps, Health.OK,
+                         vy_mps=tr.vy_mps)
 
 
 def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Path | None = None,
@@ -65,6 +66,7 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
     sp0, _ = suction.setpoint(init.psi_rad)
     plant = Plant.steady(p, sp0, init.x_m, init.y_m, init.psi_rad)
     traj = scenario.trajectory
+    drivable = DrivableReference(model)
 
     log = McapLog(mcap_path) if mcap_path else None
     if log:
@@ -89,7 +91,7 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
         tr = plant.truth()
         t = tr.t_s
         est = truth_estimate(tr)
-        ref = traj.at(t)
+        ref = drivable(traj.at(t), est)
         cmd, err = ctrl.update(est, ref, tr.dp_pa)
         fan = suction.update(t, est.psi_rad, tr.dp_pa, cmd, ctrl.last_accel_demand)
 
