@@ -195,14 +195,17 @@ class FLCT:
         self.last_accel_demand = u_v
 
         # Inverse slip law: the sprocket speed giving the desired track speed at that slip.
-        # Beyond the paper: the slip law knows only longitudinal slip, but in a skid turn
-        # the tracks also slide sideways and deliver less than Wong's longitudinal force,
-        # so the twist lags by tens of percent. An integral of the twist error on the
-        # track speed targets (gain twist_Ki, frozen while saturated) removes that lag.
+        # Beyond the paper: the tracks are stiff (K = 1 cm), so a force asked of them moves
+        # the sprocket speed by little (dV/dF ~ 2e-4 m/s per N): the computed-torque force
+        # sets the slip, a feed-forward, but cannot correct a twist error by itself. And the
+        # slip law knows only longitudinal slip, while in a skid turn the tracks also slide
+        # sideways and deliver less than Wong's force, so the twist lags by tens of percent.
+        # The twist error therefore also acts on the track speed targets, proportionally
+        # (twist_Kfb) and integrally (twist_Ki, frozen while saturated).
         i1, sat1 = mdl.slip_for_force(f1, fn1)
         i2, sat2 = mdl.slip_for_force(f2, fn2)
-        v_t = v_d + p.twist_Ki * self._z_v
-        w_t = w_d + p.twist_Ki * self._z_w
+        v_t = v_d + p.twist_Kfb * e_v + p.twist_Ki * self._z_v
+        w_t = w_d + p.twist_Kfb * e_w + p.twist_Ki * self._z_w
         om1 = _sprocket_speed(v_t - hb * w_t, i1, p.r)
         om2 = _sprocket_speed(v_t + hb * w_t, i2, p.r)
         lim = p.motor_omega_max_rps

@@ -15,16 +15,19 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.stats import chi2
 
 from companion.mcaplog import McapLog
 from companion.messages import Health, StateEstimate
 from companion.model import RobotModel
 from companion.params import Params
 from companion.suction import SuctionController
-from companion.trajectory import DrivableReference, make_controller, tracking_errors
+from companion.trajectory import DrivableReference, make_controller, tracking_errors, wrap_pi
+from estimator.ekf import Estimator
 from sitl.metrics import pressure_metrics, tracking_metrics
 from sitl.plant import Plant
 from sitl.scenario import Scenario
+from sitl.sensors import SensorSuite
 
 TRUTH_FIELDS = ("x_m", "y_m", "psi_rad", "vx_mps", "vy_mps", "psi_dot_rps", "omega1_rps",
                 "omega2_rps", "fan_rpm", "dp_pa", "fn1_n", "fn2_n")
@@ -32,6 +35,7 @@ REF_FIELDS = ("x_m", "y_m", "psi_rad", "v_mps", "psi_dot_rps")
 ERR_FIELDS = ("ex_m", "ey_m", "epsi_rad", "Ky", "Kpsi", "Kp")
 CMD_FIELDS = ("omega1_cmd_rps", "omega2_cmd_rps", "force1_n", "force2_n", "saturated", "fan_cmd_rpm")
 PRESSURE_FIELDS = ("dp_pa", "setpoint_pa", "dp_min_pa", "margin_pa")
+EST_FIELDS = ("x_m", "y_m", "psi_rad", "v_mps", "psi_dot_rps", "vy_mps", "health", "pos_sigma_m", "psi_sigma_rad")
 
 
 @dataclass
@@ -68,6 +72,12 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
     traj = scenario.trajectory
     drivable = DrivableReference(model)
 
+    # What the controllers see: the truth, or the estimator fed by the sensor models.
+    use_ekf = p.estimator == "ekf"
+    if use_ekf:
+        sensors = SensorSuite(p, np.random.default_rng(p.seed))
+        estimator = Estimator(p, initial=(init.x_m, init.y_m, init.psi_rad), t_s=0.0)
+
     log = McapLog(mcap_path) if mcap_path else None
     if log:
         log.metadata("run", {"scenario": scenario.name, "controller": p.controller,
@@ -80,9 +90,13 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
         log.channel("/errors", ERR_FIELDS)
         log.channel("/commands", CMD_FIELDS)
         log.channel("/pressure", PRESSURE_FIELDS)
+        if use_ekf:
+            log.channel("/estimate", EST_FIELDS)
         log.event(0.0, f"run start: {scenario.name}, controller {p.controller}")
 
     ts, eys, epsis, exs, dps, dpmins, fans, sps, sats = [], [], [], [], [], [], [], [], []
+    pos_err2, psi_err, nees = [], [], []
+    health = Health.OK
     events: list[tuple[float, str, str]] = []
     seen_events: set[str] = set()
     wall0 = time.perf_counter()
@@ -90,13 +104,32 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
     for k in range(n_ticks):
         tr = plant.truth()
         t = tr.t_s
-        est = truth_estimate(tr)
-        ref = drivable(traj.at(t), est)
-        cmd, err = ctrl.update(est, ref, tr.dp_pa)
-        fan = suction.update(t, est.psi_rad, tr.dp_pa, cmd, ctrl.last_accel_demand)
+        true_state = truth_estimate(tr)
+        if use_ekf:
+            for rec in sensors.poll(tr):
+                estimator.update(rec)
+            estimator.predict(t)
+            est = estimator.estimate()
+            dp_meas = estimator.last_dp_pa if math.isfinite(estimator.last_dp_pa) else sp0
+            if est.health != health:
+                health = est.health
+                why = ", ".join(estimator.health()[1]) or "all sensors fresh"
+                events.append((t, f"estimator {health.name} ({why})", "warning" if health else "info"))
+                if log:
+                    log.event(t, events[-1][1], events[-1][2], "estimator")
+            e = np.array([est.x_m - tr.x_m, est.y_m - tr.y_m, wrap_pi(est.psi_rad - tr.psi_rad)])
+            P = estimator.covariance[:3, :3]
+            pos_err2.append(e[0] * e[0] + e[1] * e[1]); psi_err.append(e[2])
+            nees.append(float(e @ np.linalg.solve(P, e)))
+        else:
+            est, dp_meas = true_state, tr.dp_pa
+        path = traj.at(t)
+        ref = drivable(path, est)
+        cmd, err = ctrl.update(est, ref, dp_meas)
+        fan = suction.update(t, est.psi_rad, dp_meas, cmd, ctrl.last_accel_demand)
 
-        # Metrics on the true state (the same as err when the controller sees the truth).
-        ex, ey, epsi = tracking_errors(est, ref)
+        # Metrics on the true state against the reference the controllers were given.
+        ex, ey, epsi = tracking_errors(true_state, ref)
         dp_min_true = model.dp_min(tr.psi_rad)
         ts.append(t); exs.append(ex); eys.append(ey); epsis.append(epsi)
         dps.append(tr.dp_pa); dpmins.append(dp_min_true); fans.append(tr.fan_rpm)
@@ -108,16 +141,20 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
             log.write("/commands", t, (cmd.omega1_rps, cmd.omega2_rps, cmd.force1_n, cmd.force2_n,
                                        cmd.saturated, fan.fan_rpm))
             log.write("/pressure", t, (tr.dp_pa, fan.setpoint_pa, dp_min_true, tr.dp_pa - dp_min_true))
+            if use_ekf:
+                log.write("/estimate", t, (est.x_m, est.y_m, est.psi_rad, est.v_mps, est.psi_dot_rps,
+                                           est.vy_mps, int(est.health), est.pos_sigma_m, est.psi_sigma_rad))
 
         plant.step(cmd.omega1_rps, cmd.omega2_rps, fan.fan_rpm, substeps)
 
         new = [(name, te) for name, te in plant.events.items() if name not in seen_events]
+        plant_new = bool(new)
         for name, te in new:
             seen_events.add(name)
             events.append((te, name, "error"))
             if log:
                 log.event(te, f"plant event: {name}", "error")
-        if new:
+        if plant_new:
             ended_by = new[0][0]
             break
     wall = time.perf_counter() - wall0
@@ -139,6 +176,16 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
     metrics["converged"] = metrics["settling_time_s"] is not None and ended_by is None
     metrics.update(pressure_metrics(np.array(dps), np.array(dpmins), np.array(fans), p.fan_max_rpm))
     metrics["saturated_share"] = float(np.mean(sats)) if sats else 0.0
+    metrics["estimator"] = p.estimator
+    if use_ekf and nees:
+        lo, hi = chi2.ppf(0.025, 3), chi2.ppf(0.975, 3)
+        nees_a = np.array(nees)
+        metrics["est_position_rmse_m"] = float(np.sqrt(np.mean(pos_err2)))
+        metrics["est_heading_rmse_deg"] = float(np.degrees(np.sqrt(np.mean(np.square(psi_err)))))
+        metrics["nees_mean"] = float(np.mean(nees_a))
+        metrics["nees_in_95_share"] = float(np.mean((nees_a >= lo) & (nees_a <= hi)))
+        metrics["uwb_rejected"] = int(estimator.stats.get("uwb_rejected", 0))
+        metrics["estimator_events"] = [f"{te:.2f} s: {msg}" for te, msg, _ in events if msg.startswith("estimator")]
     metrics["sim_time_s"] = sim_time
     metrics["wall_time_s"] = wall
     metrics["speedup"] = sim_time / wall if wall > 0 else None
