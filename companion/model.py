@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from companion import skid
 from companion.params import Params
 
 # Largest share of mu F_N the controller asks of a track: Wong's law only reaches
@@ -162,6 +163,38 @@ class RobotModel:
         lim = 0.5 * self.l
         return lim if s0 > lim else -lim if s0 < -lim else s0
 
+    def skid_turn(self, psi: float, v: float, w: float, dp: float, f1: float, f2: float,
+                  s0: float | None = None, a1: float = 0.0, a2: float = 0.0,
+                  iters: int = 2, newton: int = 4) -> tuple[float, float, float, float, float]:
+        """(s0, a1, a2, F_y, M_z) of a steady skid turn at yaw rate w with the tracks
+        delivering f1, f2 (companion/skid.py): the slip lengths a_k that give those forces
+        and the centre-of-rotation shift s0 at which the tracks' lateral friction F_y holds
+        the in-plane gravity, the centripetal force and the seal's lateral drag. M_z is the
+        tracks' lateral friction moment about the centre (the turning resistance is -M_z).
+        Warm starts (s0, a1, a2: last tick's) keep it to a few Newton steps."""
+        fn1, fn2 = self.normal_loads(dp, psi)
+        fn1, fn2 = max(fn1, 0.0), max(fn2, 0.0)
+        if w == 0.0 or fn1 + fn2 <= 0.0:
+            return 0.0, 0.0, 0.0, 0.0, 0.0
+        if s0 is None:
+            s0 = self.s0_balance(psi, v, w, fn1 + fn2)
+        # The in-plane gravity along the track at height H loads the lower end: the load's
+        # centroid sits at e (heading up, behind the centre). Approximated as a uniform load
+        # over the contact shifted by e, the closed forms hold with s0 -> s0 + e.
+        e = -self.H * self.G * self.cos_g * math.sin(psi) / (fn1 + fn2)
+        e = max(min(e, self.l / 6.0), -self.l / 6.0)
+        f_base = self.G * self.cos_g * math.cos(psi) + self.m * v * w
+        sp = s0 + e
+        for _ in range(iters):
+            a1, _ = skid.slip_length_for_force(f1, sp, fn1, w, self.mu, self.l, a1, TRACTION_USE_MAX, newton)
+            a2, _ = skid.slip_length_for_force(f2, sp, fn2, w, self.mu, self.l, a2, TRACTION_USE_MAX, newton)
+            dy = self.seal_drag(dp, v, w, (sp - e) * w)[1]
+            sp = skid.s0_for_lateral_force(f_base + dy, a1, a2, fn1, fn2, w, self.mu_t, self.l, sp, newton)
+        _, fy1, mz1 = skid.track_forces(a1, sp, fn1, w, self.mu, self.mu_t, self.l)
+        _, fy2, mz2 = skid.track_forces(a2, sp, fn2, w, self.mu, self.mu_t, self.l)
+        fy = fy1 + fy2
+        return sp - e, a1, a2, fy, mz1 + mz2 + e * fy
+
     def lateral_load(self, fn1: float, fn2: float, f1: float = 0.0, f2: float = 0.0) -> float:
         """The normal load (N) whose lateral friction mu_t is still free when the tracks also
         deliver longitudinal forces f1, f2: Coulomb friction shares one budget between the
@@ -175,10 +208,10 @@ class RobotModel:
         return total
 
     def steady_track_forces(self, psi: float, v: float, psi_dot: float, dp: float,
-                            s0: float) -> tuple[float, float]:
+                            s0: float, fy: float | None = None, mz: float | None = None) -> tuple[float, float]:
         """Tractive forces (F1, F2) that hold a constant twist (v, psi_dot) at heading psi:
         the reduced dynamics with v_dot = 0 solved for tau."""
-        d = self.reduced_dynamics(psi, v, psi_dot, s0, 0.0, dp)
+        d = self.reduced_dynamics(psi, v, psi_dot, s0, 0.0, dp, fy, mz)
         rhs0 = d.C[0][1] * psi_dot + d.F1[0] + d.F2[0] + d.G[0] + d.S[0]
         rhs1 = d.C[1][0] * v + d.F1[1] + d.F2[1] + d.G[1] + d.S[1]
         hb = 0.5 * self.B
@@ -187,17 +220,17 @@ class RobotModel:
     def sideslip(self, psi: float, v: float, psi_dot: float, dp: float) -> float:
         """Sideslip angle beta (rad) of the centre in a steady turn: the kinematics of eq. 11
         give a lateral velocity vy = s0 psi_dot, so the centre moves at beta = atan2(s0 psi_dot,
-        v) to the heading. On a wall s0 follows the lateral balance (s0_balance) with the
-        lateral friction the tracks' own traction leaves free (lateral_load); beta reaches
-        about 9 deg on the paper's circle heading sideways, more heading down where the
-        tracks brake."""
+        v) to the heading. s0 comes from the skid-turn balance (skid_turn) with the forces
+        the tracks need for that steady turn; beta reaches about 13 deg on the paper's
+        circle heading sideways.
+        """
         if v <= 0.0:
             return 0.0
-        fn1, fn2 = self.normal_loads(dp, psi)
-        s0 = self.s0_balance(psi, v, psi_dot, max(fn1, 0.0) + max(fn2, 0.0))
-        for _ in range(3):
-            f1, f2 = self.steady_track_forces(psi, v, psi_dot, dp, s0)
-            s0 = self.s0_balance(psi, v, psi_dot, self.lateral_load(fn1, fn2, f1, f2))
+        s0, a1, a2 = None, 0.0, 0.0
+        f1 = f2 = 0.0
+        for _ in range(4):
+            s0, a1, a2, fy, mz = self.skid_turn(psi, v, psi_dot, dp, f1, f2, s0, a1, a2, 2, 12)
+            f1, f2 = self.steady_track_forces(psi, v, psi_dot, dp, s0, fy, mz)
         return math.atan2(s0 * psi_dot, v)
 
     def heading_for_course(self, course: float, v: float, psi_dot: float, dp: float | None = None) -> float:
@@ -226,14 +259,20 @@ class RobotModel:
                 self.mu_delta_t * k * self.seal_radius * w)
 
     def reduced_dynamics(self, psi: float, v: float, psi_dot: float, s0: float, s0_dot: float,
-                         dp: float) -> ReducedDynamics:
-        """The reduced model of eq. 18-23 with q_dot = J(q) [v, psi_dot]."""
+                         dp: float, fy: float | None = None, mz: float | None = None) -> ReducedDynamics:
+        """The reduced model of eq. 18-23 with q_dot = J(q) [v, psi_dot]. The tracks' lateral
+        force fy and lateral-friction moment mz default to the paper's a = 0 forms (F_y and
+        -M_r, regularised in psi_dot); skid_turn() gives them with the tracks' own slip."""
         m = self.m
         fn1, fn2 = self.normal_loads(dp, psi)
         fn_sum = max(fn1, 0.0) + max(fn2, 0.0)
         reg = math.tanh(psi_dot / self.s0_reg)
-        fy = -2.0 * reg * self.mu_t * s0 * fn_sum / self.l
-        mr = reg * self.mu_t * fn_sum * (0.25 * self.l ** 2 - s0 * s0) / self.l
+        if fy is None:
+            fy = -2.0 * reg * self.mu_t * s0 * fn_sum / self.l
+        if mz is None:
+            mr = reg * self.mu_t * fn_sum * (0.25 * self.l ** 2 - s0 * s0) / self.l
+        else:
+            mr = -mz * abs(reg)
         hb = 0.5 * self.B
         # Each track's rolling resistance opposes that track's own speed (smoothly, 1 mm/s).
         r1 = self.rolling_resistance(fn1) * math.tanh((v - hb * psi_dot) / 1e-3)
@@ -295,14 +334,27 @@ class RobotModel:
         c = self.dp_min_conditions(psi, gamma, 0.0, "summed")
         return max(c["slip"], c["tipping"], c["steering"])
 
-    def dp_for_track_forces(self, f1: float, f2: float, psi: float, reserve_n: float = 0.0) -> float:
+    def dp_for_track_forces(self, f1: float, f2: float, psi: float, reserve_n: float = 0.0,
+                            dp_now: float = 0.0, v: float = 0.0) -> float:
         """Pressure (Pa) at which each track can deliver the force asked of it plus a reserve
-        within mu F_Nk: F_Nk(dp) >= (|F_k| + reserve) / mu, with F_Nk of normal_loads()."""
+        within mu F_Nk, with F_Nk of normal_loads().
+
+        The forces were computed at dp_now and hold the seal's drag, which grows with the
+        pressure itself (its share per track mu_delta dp Ap / (2 k_s), against the motion v):
+        it is taken out and put back at the pressure solved for, as eq. 35 does with its
+        (mu - mu_f - mu_delta / k_s) denominator. Without that a safety factor on the result
+        would feed on its own seal drag."""
         tip = self.G * self.H * self.cos_g * math.cos(psi) / self.B
-        need1 = (abs(f1) + reserve_n) / self.mu + tip  # F_N1 = half - tip
-        need2 = (abs(f2) + reserve_n) / self.mu - tip
-        half = max(need1, need2)
-        return (2.0 * half + self.G * self.sin_g) / self.Ap
+        c = self.mu_delta * self.Ap / (2.0 * self.k_s) * _sign(v)  # seal drag share per Pa
+        need = 0.0
+        for f, t in ((f1, tip), (f2, -tip)):
+            f0 = f - c * dp_now  # the part that does not scale with the pressure
+            # |f0 + c dp| + reserve <= mu ((dp Ap - G sin g) / 2 - t): seal drag adds to a
+            # pulling track's load and relieves a braking one.
+            s = 1.0 if f0 * c >= 0.0 else -1.0
+            den = 0.5 * self.mu * self.Ap - s * abs(c)
+            need = max(need, (abs(f0) + reserve_n + self.mu * (0.5 * self.G * self.sin_g + t)) / den)
+        return need
 
 
 def _sign(x: float) -> float:

@@ -35,7 +35,8 @@ class SuctionController:
     def reset(self) -> None:
         self._int, self._e_prev, self._t_prev, self._sp, self._n_cmd = 0.0, None, None, None, None
 
-    def setpoint(self, psi: float, track: TrackCommand | None = None, accel_demand: float = 0.0) -> tuple[float, float]:
+    def setpoint(self, psi: float, track: TrackCommand | None = None, accel_demand: float = 0.0,
+                 dp_now: float = 0.0, v: float = 0.0) -> tuple[float, float]:
         """(set-point, dp_min) in Pa for heading psi (rad)."""
         p, mdl = self.p, self.model
         dp_min = mdl.dp_min(psi)
@@ -45,7 +46,7 @@ class SuctionController:
         reserve_n = 0.5 * p.m * p.traction_a_min_g * p.g
         need = static
         if track is not None and math.isfinite(track.force1_n) and math.isfinite(track.force2_n):
-            need = max(need, mdl.dp_for_track_forces(track.force1_n, track.force2_n, psi, reserve_n))
+            need = max(need, mdl.dp_for_track_forces(track.force1_n, track.force2_n, psi, reserve_n, dp_now, v))
         else:
             # A controller without a force model (PID): cover the acceleration it asks for.
             a = min(abs(accel_demand) + p.traction_a_min_g * p.g, p.a_max_g * p.g)
@@ -56,11 +57,11 @@ class SuctionController:
         return min(math.sqrt(max(setpoint_pa, 0.0) / self.p.fan_k_pa_per_rpm2), self.p.fan_max_rpm)
 
     def update(self, t_s: float, psi: float, dp_meas_pa: float, track: TrackCommand | None = None,
-               accel_demand: float = 0.0) -> FanCommand:
+               accel_demand: float = 0.0, v_mps: float = 0.0) -> FanCommand:
         p = self.p
         dt = 1.0 / p.ctrl_rate_hz if self._t_prev is None else min(max(t_s - self._t_prev, 1e-4), 0.1)
         self._t_prev = t_s
-        sp_raw, dp_min = self.setpoint(psi, track, accel_demand)
+        sp_raw, dp_min = self.setpoint(psi, track, accel_demand, dp_meas_pa, v_mps)
         if self._sp is None or sp_raw >= self._sp:
             sp = sp_raw
         else:

@@ -44,6 +44,7 @@ class DrivableReference:
     """
 
     N_TABLE = 360
+    SMOOTH_DEG = 6
     S0_GAIN = 0.1  # per call: a 0.1 s low-pass on the model's s0 error at 100 Hz
 
     def __init__(self, model: RobotModel) -> None:
@@ -57,8 +58,15 @@ class DrivableReference:
         if tab is None:
             n = self.N_TABLE
             # Tabulate the offset H(course) - course over one turn of the course angle.
-            tab = [wrap_pi(self.model.heading_for_course(2.0 * math.pi * k / n, v, w) - 2.0 * math.pi * k / n)
-                   for k in range(n + 1)]
+            raw = [wrap_pi(self.model.heading_for_course(2.0 * math.pi * k / n, v, w) - 2.0 * math.pi * k / n)
+                   for k in range(n)]
+            # dp_min switches between its conditions with kinks, and so does the sideslip at
+            # the set-point pressure; the real pressure lags the set-point and rounds them. A
+            # +-SMOOTH_DEG circular moving average keeps the heading reference's rate free of
+            # steps (a 0.07 rad/s step at a kink set the robot oscillating).
+            h = self.SMOOTH_DEG * n // 360
+            tab = [sum(raw[(k + j) % n] for j in range(-h, h + 1)) / (2 * h + 1) for k in range(n)]
+            tab.append(tab[0])
             self._tables[key] = tab
         return tab
 
@@ -140,6 +148,8 @@ class FLCT:
         self._z_v = 0.0  # integral of the twist error (m and rad), see update()
         self._z_w = 0.0
         self._f_prev = (0.0, 0.0)
+        self._s0_prev: float | None = None  # skid-turn warm starts
+        self._a1 = self._a2 = 0.0
         self.last_accel_demand = 0.0  # longitudinal acceleration asked (m/s^2), for the suction
 
     def reset(self) -> None:
@@ -148,6 +158,7 @@ class FLCT:
         self._t_prev = None
         self._z_v = self._z_w = 0.0
         self._f_prev = (0.0, 0.0)
+        self._s0_prev, self._a1, self._a2 = None, 0.0, 0.0
 
     def update(self, est: StateEstimate, ref: Reference, dp_pa: float) -> tuple[TrackCommand, TrackingErrors]:
         p, mdl = self.p, self.model
@@ -178,11 +189,22 @@ class FLCT:
 
         # Computed torque on the reduced model, at the measured pressure.
         fn1, fn2 = mdl.normal_loads(dp_pa, est.psi_rad)
-        # s0 from the lateral balance, with the lateral friction the last tick's traction
-        # left free (one tick old: the forces depend on s0 in turn).
-        s0 = mdl.s0_balance(est.psi_rad, v, w, mdl.lateral_load(fn1, fn2, self._f_prev[0], self._f_prev[1]))
+        # The skid turn (companion/skid.py): s0, the tracks' slip lengths, their lateral force
+        # and turning resistance, from the last tick's forces (they depend on s0 in turn),
+        # warm-started. Faded out with tanh(|w| / s0_reg) as the turn stops, where static
+        # friction holds the robot sideways and s0 loses its meaning.
+        fade = math.tanh(abs(w) / p.s0_reg_rps)
+        if fade > 1e-3:
+            s0_raw, self._a1, self._a2, fy, mz = mdl.skid_turn(
+                est.psi_rad, v, w, dp_pa, self._f_prev[0], self._f_prev[1], self._s0_prev,
+                self._a1, self._a2, 1, 3)
+            self._s0_prev = s0_raw
+        else:
+            s0_raw, fy, mz = 0.0, 0.0, 0.0
+            self._s0_prev, self._a1, self._a2 = None, 0.0, 0.0
+        s0 = fade * s0_raw
         s0_dot = self._s0_rate.update(s0, dt)
-        d = mdl.reduced_dynamics(est.psi_rad, v, w, s0, s0_dot, dp_pa)
+        d = mdl.reduced_dynamics(est.psi_rad, v, w, s0, s0_dot, dp_pa, fade * fy, fade * mz)
         rhs0 = (d.M[0][0] * u_v + d.M[0][1] * u_w + d.C[0][0] * v + d.C[0][1] * w
                 + d.F1[0] + d.F2[0] + d.G[0] + d.S[0])
         rhs1 = (d.M[1][0] * u_v + d.M[1][1] * u_w + d.C[1][0] * v + d.C[1][1] * w
@@ -206,8 +228,11 @@ class FLCT:
         i2, sat2 = mdl.slip_for_force(f2, fn2)
         v_t = v_d + p.twist_Kfb * e_v + p.twist_Ki * self._z_v
         w_t = w_d + p.twist_Kfb * e_w + p.twist_Ki * self._z_w
-        om1 = _sprocket_speed(v_t - hb * w_t, i1, p.r)
-        om2 = _sprocket_speed(v_t + hb * w_t, i2, p.r)
+        # In a turn the tracks' slip follows the Coulomb skid law (slip length a_k, slip speed
+        # a_k w): the larger of it and Wong's straight-line slip sets the sprocket speed.
+        fade_t = math.tanh(abs(w_t) / p.s0_reg_rps)
+        om1 = _turn_sprocket_speed(v_t - hb * w_t, i1, self._a1 * w_t * fade_t, p.r)
+        om2 = _turn_sprocket_speed(v_t + hb * w_t, i2, self._a2 * w_t * fade_t, p.r)
         lim = p.motor_omega_max_rps
         sat = sat1 or sat2 or abs(om1) > lim or abs(om2) > lim
         if not sat:
@@ -215,6 +240,15 @@ class FLCT:
             self._z_w = _clip(self._z_w + e_w * dt, p.twist_int_max / max(p.twist_Ki, 1e-9) / hb)
         cmd = TrackCommand(est.t_s, _clip(om1, lim), _clip(om2, lim), f1, f2, sat)
         return cmd, TrackingErrors(est.t_s, ex, ey, epsi, (ky, kpsi, kp))
+
+
+def _turn_sprocket_speed(track_speed: float, slip: float, turn_slip_mps: float, r: float) -> float:
+    """Sprocket speed (rad/s) for track ground speed V: Wong's slip i (straight-line law)
+    or, if larger, the skid turn's slip speed s_x = V - r w (companion/skid.py)."""
+    om = _sprocket_speed(track_speed, slip, r)
+    if abs(turn_slip_mps) > abs(track_speed - r * om):
+        return (track_speed - turn_slip_mps) / r
+    return om
 
 
 def _sprocket_speed(track_speed: float, slip: float, r: float) -> float:

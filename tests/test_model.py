@@ -701,3 +701,22 @@ def test_dp_for_track_forces_inclined():
     # heading up, no tip split: F_N = (dp Ap - G sin30) / 2 >= 8 / 0.57
     dp = inc.dp_for_track_forces(8.0, 3.0, math.pi / 2)
     assert dp == pytest.approx((2 * 8 / 0.57 + 26.7813 * 0.5) / 0.034547, rel=1e-9)   # 1200.13 Pa
+
+
+def test_dp_for_track_forces_takes_the_seal_drag_at_the_solved_pressure(geo):
+    # Heading up at 0.05 m/s: each track pulls 15 N of its own plus its share of the seal's
+    # drag, mu_delta dp Ap / (2 k_s), computed by the controller at dp_now = 4000 Pa.
+    c = 0.28 * 0.034547 / (2 * 2.795065)          # 0.0017303 N/Pa
+    f = 15.0 + c * 4000.0
+    dp = geo.dp_for_track_forces(f, f, math.pi / 2, 0.0, dp_now=4000.0, v=0.05)
+    # at the answer, mu F_N = own part + seal share at that pressure
+    fn1, _ = geo.normal_loads(dp, math.pi / 2)
+    assert 0.57 * fn1 == pytest.approx(15.0 + c * dp, rel=1e-6)
+    assert dp == pytest.approx(15.0 / (0.5 * 0.57 * 0.034547 - c), rel=1e-4)   # ~1887 Pa
+    # the answer does not depend on the pressure the forces were computed at
+    f_b = 15.0 + c * 2000.0
+    assert geo.dp_for_track_forces(f_b, f_b, math.pi / 2, 0.0, dp_now=2000.0, v=0.05) == pytest.approx(dp)
+    # braking heading down: the seal drag helps, so less is needed than without it
+    fb = -12.0 + c * 3000.0
+    dp_brake = geo.dp_for_track_forces(fb, fb, -math.pi / 2, 0.0, dp_now=3000.0, v=0.05)
+    assert dp_brake == pytest.approx(12.0 / (0.5 * 0.57 * 0.034547 + c), rel=1e-4)

@@ -1,0 +1,66 @@
+"""The skid-turn track law in closed form (companion/skid.py) against numerical
+integration of Coulomb friction along the track, its a = 0 limit against the paper's
+F_y and M_r, and its inverses."""
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.skid import s0_for_lateral_force, slip_length_for_force, track_forces
+
+MU, MU_T, L, N = 0.57, 0.388, 0.28, 50.0
+
+
+def numeric(a, s0, w, n=200001):
+    x = np.linspace(-L / 2, L / 2, n)
+    sx, sy = a * w, w * (x + s0)
+    s = np.sqrt(sx * sx + sy * sy) + 1e-300
+    q = N / L
+    fx = np.trapezoid(-q * MU * sx / s, x)
+    fy = np.trapezoid(-q * MU_T * sy / s, x)
+    mz = np.trapezoid(x * (-q * MU_T * sy / s), x)
+    return fx, fy, mz
+
+
+@pytest.mark.parametrize("a, s0, w", [(0.02, -0.03, 0.2), (-0.05, 0.1, 0.2), (0.3, 0.0, 0.5),
+                                      (0.01, 0.2, 0.2), (0.04, 0.05, -0.3)])
+def test_closed_forms_match_numerical_integration(a, s0, w):
+    assert track_forces(a, s0, N, w, MU, MU_T, L) == pytest.approx(numeric(a, s0, w), abs=2e-4)
+
+
+def test_no_longitudinal_slip_gives_the_papers_lateral_force_and_turning_resistance():
+    s0, w = 0.05, 0.2
+    fx, fy, mz = track_forces(0.0, s0, N, w, MU, MU_T, L)
+    assert fx == 0.0
+    assert fy == pytest.approx(-2 * MU_T * s0 * N / L, rel=1e-12)  # paper: F_y = -2 sgn mu_t s0 N / l
+    assert -mz == pytest.approx(MU_T * N * (L * L / 4 - s0 * s0) / L, rel=1e-12)  # paper: M_r
+
+
+def test_large_slip_length_tends_to_full_longitudinal_friction():
+    fx, fy, _ = track_forces(100.0, 0.0, N, 0.2, MU, MU_T, L)
+    assert fx == pytest.approx(-MU * N, rel=1e-4)  # sliding lengthwise, a belt braking
+    assert abs(fy) < 1e-3
+
+
+@pytest.mark.parametrize("force", [-25.0, -5.0, 0.1, 10.0, 27.0])
+@pytest.mark.parametrize("w", [0.2, -0.3])
+def test_slip_length_inverts_the_force(force, w):
+    a, sat = slip_length_for_force(force, 0.04, N, w, MU, L, iters=40)
+    assert not sat
+    assert track_forces(a, 0.04, N, w, MU, MU_T, L)[0] == pytest.approx(force, abs=1e-6)
+
+
+def test_slip_length_saturates_beyond_the_friction_budget():
+    a, sat = slip_length_for_force(40.0, 0.0, N, 0.2, MU, L, iters=60)
+    assert sat
+    assert track_forces(a, 0.0, N, 0.2, MU, MU_T, L)[0] == pytest.approx(0.95 * MU * N, rel=1e-4)
+
+
+def test_s0_balances_the_lateral_force():
+    for w, f in ((0.2, 20.0), (-0.2, -20.0), (0.2, -10.0)):
+        s0 = s0_for_lateral_force(f, 0.02, -0.03, 50.0, 60.0, w, MU_T, L, iters=20)
+        total = (track_forces(0.02, s0, 50.0, w, MU, MU_T, L)[1]
+                 + track_forces(-0.03, s0, 60.0, w, MU, MU_T, L)[1])
+        assert total == pytest.approx(f, abs=1e-6)
+        assert abs(s0) < L / 2
