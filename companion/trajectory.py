@@ -88,8 +88,10 @@ class DrivableReference:
             # measured sideslip itself would feed back the robot's own yaw rate (beta grows
             # with psi_dot) and oscillate where s0 < 0; low-passing s0 alone lags the fast
             # change of s0 with heading that the model does capture.
-            to_s0 = ref.v_mps / ref.psi_dot_rps
-            s0_model = math.tan(-offset) * to_s0
+            # The robot's heading turns at the heading reference's rate, not the path's, and
+            # its sideslip is s0 times that rate.
+            to_s0 = ref.v_mps / (ref.psi_dot_rps * max(1.0 + slope, 0.2))
+            s0_model = math.tan(-offset) * ref.v_mps / ref.psi_dot_rps
             s0 = est.vy_mps / est.psi_dot_rps
             lim = 0.5 * self.model.l
             s0 = lim if s0 > lim else -lim if s0 < -lim else s0

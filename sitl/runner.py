@@ -68,6 +68,8 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
     # initial heading, sprockets still.
     init = scenario.initial
     sp0, _ = suction.setpoint(init.psi_rad)
+    # A fan too weak for the set-point holds what it can (that run will show what happens).
+    sp0 = min(sp0, 0.99 * p.fan_k_pa_per_rpm2 * p.fan_max_rpm ** 2 / (1.0 + p.leak_amp))
     plant = Plant.steady(p, sp0, init.x_m, init.y_m, init.psi_rad)
     traj = scenario.trajectory
     drivable = DrivableReference(model)
