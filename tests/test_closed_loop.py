@@ -1,0 +1,76 @@
+"""Controllers in closed loop against the plant: the paper's scenarios converge, FLCT beats
+PID where the paper says it does, the suction never drops below dp_min, and a robot whose
+fan cannot reach dp_min really slides."""
+
+import math
+
+import pytest
+
+from sitl import scenario
+from sitl.runner import run
+
+
+def metrics(name, **over):
+    s = scenario.load(name)
+    return run(s, s.make_params().replace(**over), keep_series=False).metrics
+
+
+@pytest.fixture(scope="module")
+def straight():
+    return {c: metrics("paper_straight", controller=c) for c in ("flct", "pid")}
+
+
+@pytest.fixture(scope="module")
+def circle():
+    return {c: metrics("paper_circle", controller=c) for c in ("flct", "pid")}
+
+
+def test_flct_settles_on_the_papers_straight_line_within_10_s(straight):
+    m = straight["flct"]
+    assert m["completed"] and m["converged"]
+    assert m["settling_time_s"] <= 10.0
+    assert m["lateral_rms_m"] <= 0.005
+    assert m["heading_rms_deg"] < 1.0
+
+
+def test_flct_settles_faster_than_pid_on_the_straight_line(straight):
+    pid = straight["pid"]
+    assert straight["flct"]["settling_time_s"] < (pid["settling_time_s"] or math.inf)
+
+
+def test_flct_tracks_the_papers_circle(circle):
+    m = circle["flct"]
+    assert m["completed"] and m["converged"]
+    assert m["lateral_rms_m"] <= 0.005
+    assert m["lateral_max_m"] <= 0.01
+
+
+@pytest.mark.parametrize("name", scenario.shipped())
+def test_every_shipped_scenario_completes_with_flct_above_dp_min(name):
+    m = metrics(name)
+    assert m["completed"], f"{name}: ended early"
+    assert m["min_pressure_margin_pa"] >= 0.0
+
+
+def test_traction_aware_setpoint_keeps_the_margin_and_saves_fan_power_heading_up():
+    paper = metrics("heading_up", pressure_setpoint="paper")
+    traction = metrics("heading_up", pressure_setpoint="traction")
+    assert traction["completed"] and traction["min_pressure_margin_pa"] >= 0.0
+    assert traction["converged"]
+    assert traction["fan_effort"] < paper["fan_effort"]
+
+
+def test_a_fan_too_weak_for_dp_min_lets_the_robot_slide():
+    # 11000 rpm holds at most 9e-6 * 11000^2 = 1089 Pa, below the slip threshold (1157 Pa).
+    m = metrics("heading_up", fan_max_rpm=11000.0)
+    assert not m["completed"]
+    assert m["slid"] or m["detached"]
+    assert m["min_pressure_margin_pa"] < 0.0
+
+
+def test_controllers_on_the_estimate_still_track():
+    m = metrics("paper_straight", estimator="ekf")
+    assert m["completed"] and m["converged"]
+    assert m["lateral_rms_m"] <= 0.02  # on the true state
+    assert m["est_position_rmse_m"] <= 0.025
+    assert m["est_heading_rmse_deg"] <= 1.0

@@ -1,0 +1,43 @@
+"""A run's MCAP log decodes with the mcap reader: every channel has a JSON schema, the
+series hold the run, events are foxglove.Log records, log times are sim time."""
+
+import json
+
+from mcap.reader import make_reader
+
+from companion.mcaplog import SIM_EPOCH_NS
+from sitl import scenario
+from sitl.runner import run
+
+
+def test_run_log_decodes_with_the_mcap_reader(tmp_path):
+    s = scenario.load("paper_straight")
+    path = tmp_path / "run.mcap"
+    res = run(s, s.make_params(), mcap_path=path, keep_series=False)
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        topics = {c.topic: c for c in summary.channels.values()}
+        for topic in ("/truth", "/reference", "/errors", "/commands", "/pressure", "/events"):
+            assert topic in topics
+            ch = topics[topic]
+            schema = summary.schemas[ch.schema_id]
+            assert schema.encoding == "jsonschema" and ch.message_encoding == "json"
+            json.loads(schema.data)
+        assert summary.schemas[topics["/events"].schema_id].name == "foxglove.Log"
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        assert meta["run"]["scenario"] == "paper_straight"
+        assert float(meta["params"]["mu"]) == 0.57
+        counts, last = {}, {}
+        for schema, channel, message in reader.iter_messages():
+            rec = json.loads(message.data)
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic != "/events":
+                # log_time is the fixed epoch plus sim time
+                assert message.log_time == SIM_EPOCH_NS + round(rec["t_s"] * 1e9)
+                last[channel.topic] = rec
+    # 30 s at 50 Hz
+    assert counts["/truth"] == counts["/pressure"] == 1500
+    assert counts["/events"] >= 2
+    assert last["/truth"]["x_m"] > 1.5  # it drove along the 1.65 m line
+    assert res.metrics["completed"]

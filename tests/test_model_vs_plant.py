@@ -1,0 +1,52 @@
+"""The controller's model against the plant it drives: in a skid turn the closed-form
+track law (companion/skid.py via RobotModel.skid_turn) predicts the plant's centre of
+rotation shift s0 = vy / psi_dot and its lateral force, where the paper's a = 0 formula
+is centimetres off once the tracks pull or brake."""
+
+import math
+
+import pytest
+
+from companion.model import RobotModel
+from companion.params import Params
+from sitl.plant import Plant
+
+
+def drive(p, dp, psi0, om1, om2, seconds):
+    plant = Plant.steady(p, dp, psi=psi0)
+    n = int(seconds * p.plant_rate_hz / 10)
+    for _ in range(n):
+        plant.step(om1, om2, plant.fan_hold_rpm, 10)
+    return plant.truth()
+
+
+@pytest.mark.parametrize("om1, om2", [(2.0, 4.0), (1.0, 4.0), (3.0, 1.5)])
+def test_skid_turn_predicts_s0_on_a_floor(om1, om2):
+    p = Params(gamma_deg=-90.0)
+    m = RobotModel(p)
+    t = drive(p, 1500.0, 0.0, om1, om2, 4.0)
+    s0_plant = t.vy_mps / t.psi_dot_rps
+    s0, a1, a2, fy, mz = m.skid_turn(t.psi_rad, t.vx_mps, t.psi_dot_rps, t.dp_pa, t.f1_n, t.f2_n,
+                                     None, 0.0, 0.0, 6, 20)
+    assert s0 == pytest.approx(s0_plant, abs=0.005)
+    assert fy == pytest.approx(t.fy1_n + t.fy2_n, abs=0.1)
+
+
+@pytest.mark.parametrize("psi_deg", [60.0, 100.0, 250.0, 300.0])
+def test_skid_turn_beats_the_papers_s0_on_a_wall(psi_deg):
+    """A robot turning left at about 0.2 rad/s on a vertical wall, caught at a heading."""
+    p = Params()
+    m = RobotModel(p)
+    plant = Plant.steady(p, 3300.0, psi=math.radians(psi_deg - 20.0))
+    # turn through 20 deg at constant sprocket speeds
+    while True:
+        plant.step(1.6, 4.2, plant.fan_hold_rpm, 10)
+        t = plant.truth()
+        if math.degrees(t.psi_rad - math.radians(psi_deg - 20.0)) % 360 >= 20.0:
+            break
+    s0_plant = t.vy_mps / t.psi_dot_rps
+    s0, *_ = m.skid_turn(t.psi_rad, t.vx_mps, t.psi_dot_rps, t.dp_pa, t.f1_n, t.f2_n,
+                         None, 0.0, 0.0, 6, 20)
+    s0_paper = m.s0_balance(t.psi_rad, t.vx_mps, t.psi_dot_rps, t.fn1_n + t.fn2_n)
+    assert abs(s0 - s0_plant) < 0.015
+    assert abs(s0 - s0_plant) <= abs(s0_paper - s0_plant) + 1e-3
