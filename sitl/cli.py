@@ -22,6 +22,7 @@ DEFAULT_LOG_DIR = Path("runs")
 TABLE_ROWS = (
     ("completed", "{}"), ("converged", "{}"), ("settling_time_s", "{:.2f}"), ("overshoot_m", "{:.4f}"),
     ("lateral_rms_m", "{:.5f}"), ("lateral_max_m", "{:.5f}"), ("heading_rms_deg", "{:.3f}"),
+    ("lateral_rms_tail_m", "{:.5f}"), ("heading_rms_tail_deg", "{:.3f}"),
     ("min_pressure_margin_pa", "{:.0f}"), ("mean_pressure_pa", "{:.0f}"), ("fan_effort", "{:.4f}"),
     ("saturated_share", "{:.3f}"), ("sim_time_s", "{:.1f}"), ("wall_time_s", "{:.2f}"), ("speedup", "{:.0f}"),
 )

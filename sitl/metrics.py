@@ -6,6 +6,8 @@ Definitions (all on the TRUE state):
 - overshoot_m: how far ey crosses to the other side of the reference, max(-sign(ey0) ey),
   zero if the robot never crosses (or started on it).
 - lateral_rms_m, lateral_max_m, heading_rms_deg: over the samples after settling.
+- lateral_rms_tail_m, heading_rms_tail_deg: over the last third of the run, settled or not
+  (runs on a noisy estimate may never meet the 1 deg band).
 - min_pressure_margin_pa: min over the run of dp - dp_min(psi_true, gamma).
 - fan_effort: time mean of (fan_rpm / fan_max_rpm)^3, the fan's aerodynamic power as a
   share of its full-speed power.
@@ -37,8 +39,12 @@ def tracking_metrics(t: np.ndarray, ey: np.ndarray, epsi: np.ndarray) -> dict:
         overshoot = float(max(0.0, np.max(-math.copysign(1.0, ey0) * ey)))
     else:
         overshoot = 0.0
+    tail = t >= t[0] + (t[-1] - t[0]) * 2.0 / 3.0 if len(t) else t
     out = {
         "settling_time_s": None if k is None else float(t[k] - t[0]),
+        # Defined whether or not the run settled: the last third of the run.
+        "lateral_rms_tail_m": float(np.sqrt(np.mean(ey[tail] ** 2))) if len(t) else None,
+        "heading_rms_tail_deg": float(np.degrees(np.sqrt(np.mean(epsi[tail] ** 2)))) if len(t) else None,
         "overshoot_m": overshoot,
         "lateral_rms_m": None, "lateral_max_m": None, "heading_rms_deg": None,
     }
