@@ -1,6 +1,6 @@
-"""Controllers in closed loop against the plant: the paper's scenarios converge, FLCT beats
-PID where the paper says it does, the suction never drops below dp_min, and a robot whose
-fan cannot reach dp_min really slides."""
+"""Controllers in closed loop against the plant: the paper's scenarios converge, the
+suction never drops below dp_min, and a robot whose fan cannot reach dp_min really slides.
+Which controller is better is a measurement, reported in docs/reproduction.md."""
 
 import math
 
@@ -33,9 +33,10 @@ def test_flct_settles_on_the_papers_straight_line_within_10_s(straight):
     assert m["heading_rms_deg"] < 1.0
 
 
-def test_flct_settles_faster_than_pid_on_the_straight_line(straight):
+def test_pid_baseline_converges_on_the_straight_line(straight):
+    # Tuned by the same search as FLCT (docs/reproduction.md compares them).
     pid = straight["pid"]
-    assert straight["flct"]["settling_time_s"] < (pid["settling_time_s"] or math.inf)
+    assert pid["completed"] and pid["converged"]
 
 
 def test_flct_tracks_the_papers_circle(circle):

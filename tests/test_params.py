@@ -225,8 +225,9 @@ def test_gain_range_order_refused(lo, hi):
 
 
 def test_ky_min_above_default_max_refused():
-    with pytest.raises(ValueError, match=r"'Ky_min' \(70\.0\) exceeds 'Ky_max' \(60\.0\)"):
-        Params(Ky_min=70.0)
+    ky_max = Params().Ky_max
+    with pytest.raises(ValueError, match=rf"'Ky_min' \({ky_max + 10}\) exceeds 'Ky_max' \({ky_max}\)"):
+        Params(Ky_min=ky_max + 10)
 
 
 def test_undrivable_friction_refused():
