@@ -34,7 +34,7 @@ LOG_LEVEL = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
 
 def _number_schema(title: str, fields: Iterable[str]) -> dict:
     return {"title": title, "type": "object",
-            "properties": {"t_s": {"type": "number"}, **{f: {"type": ["number", "boolean", "null"]} for f in fields}}}
+            "properties": {"t_s": {"type": "number"}, **{f: {"type": ["number", "null"]} for f in fields}}}
 
 
 class McapLog:
@@ -51,7 +51,7 @@ class McapLog:
         self.epoch_ns = epoch_ns
         self.flush_period_s = flush_period_s
         self._next_flush = flush_period_s
-        self._channels: dict[str, tuple[int, tuple[str, ...]]] = {}
+        self._channels: dict[str, tuple[int, tuple[str, ...], str]] = {}
         self._seq = 0
         self._log_ch = self._register("/events", FOXGLOVE_LOG_SCHEMA, "foxglove.Log")
         self.messages_written = 0
@@ -65,26 +65,32 @@ class McapLog:
 
     def channel(self, topic: str, fields: Iterable[str], title: str | None = None) -> None:
         fields = tuple(fields)
-        cid = self._register(topic, _number_schema(title or "wallclimb" + topic.replace("/", "."), fields),
-                             title or "wallclimb" + topic.replace("/", "."))
-        self._channels[topic] = (cid, fields)
+        name = title or "wallclimb" + topic.replace("/", ".")
+        cid = self._register(topic, _number_schema(name, fields), name)
+        # A %-template: formatting a flat record this way costs about a third of building it
+        # field by field (measured by bench/bench_closed_loop.py's log on/off figures).
+        tmpl = "{" + ",".join(f'"{f}":%r' for f in ("t_s",) + fields) + "}"
+        self._channels[topic] = (cid, fields, tmpl)
 
     def _t_ns(self, t_s: float) -> int:
         return self.epoch_ns + int(round(t_s * 1e9))
 
     def write(self, topic: str, t_s: float, values: Iterable[Any]) -> None:
-        cid, fields = self._channels[topic]
-        # Hand-built JSON: json.dumps of a dict costs ~3x as much for these flat records,
-        # and the log is on the hot path of every run. NaN/inf become null (valid JSON).
-        parts = [f'"t_s":{t_s!r}']
-        for name, v in zip(fields, values):
-            if isinstance(v, bool):
-                parts.append(f'"{name}":{"true" if v else "false"}')
-            elif v is None or not math.isfinite(v):
-                parts.append(f'"{name}":null')
-            else:
-                parts.append(f'"{name}":{float(v)!r}')
-        self._add(cid, t_s, ("{" + ",".join(parts) + "}").encode())
+        """One sample: values are numbers in the declared field order (pass booleans as
+        0/1); NaN, inf and None become null."""
+        cid, fields, tmpl = self._channels[topic]
+        vals = (t_s, *values)
+        try:
+            fast = math.isfinite(sum(vals))
+        except TypeError:  # a None among them
+            fast = False
+        if fast:
+            text = tmpl % vals
+        else:
+            text = "{" + ",".join(
+                f'"{n}":' + ("null" if v is None or not math.isfinite(v) else repr(float(v)))
+                for n, v in zip(("t_s",) + fields, vals)) + "}"
+        self._add(cid, t_s, text.encode())
 
     def event(self, t_s: float, message: str, level: str = "info", name: str = "wallclimb") -> None:
         ns = self._t_ns(t_s)

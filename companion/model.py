@@ -228,8 +228,8 @@ class RobotModel:
             return 0.0
         s0, a1, a2 = None, 0.0, 0.0
         f1 = f2 = 0.0
-        for _ in range(4):
-            s0, a1, a2, fy, mz = self.skid_turn(psi, v, psi_dot, dp, f1, f2, s0, a1, a2, 2, 12)
+        for _ in range(3):
+            s0, a1, a2, fy, mz = self.skid_turn(psi, v, psi_dot, dp, f1, f2, s0, a1, a2, 2, 8)
             f1, f2 = self.steady_track_forces(psi, v, psi_dot, dp, s0, fy, mz)
         return math.atan2(s0 * psi_dot, v)
 
@@ -240,7 +240,7 @@ class RobotModel:
         psi = course
         if psi_dot == 0.0 or v <= 0.0:
             return psi
-        for _ in range(4):
+        for _ in range(3):
             p_dp = self.p.Ks * self.dp_min(psi) if dp is None else dp
             psi = course - self.sideslip(psi, v, psi_dot, p_dp)
         return psi

@@ -30,6 +30,9 @@ def tracking_errors(est: StateEstimate, ref: Reference) -> tuple[float, float, f
     return c * dx + s * dy, -s * dx + c * dy, wrap_pi(ref.psi_rad - est.psi_rad)
 
 
+_TABLES: dict = {}  # (parameters, (v, w)) -> offset table, see DrivableReference._table
+
+
 class DrivableReference:
     """Turns a path reference into the one the robot can drive: psi_r set to the heading at
     which the robot's centre moves along the path, and psi_dot_r to its rate.
@@ -43,31 +46,43 @@ class DrivableReference:
     costs ~40 ms, the lookup ~2 us.
     """
 
-    N_TABLE = 360
+    N_TABLE = 180  # 2 deg steps; the sideslip changes by < 1 deg per step
     SMOOTH_DEG = 6
     S0_GAIN = 0.1  # per call: a 0.1 s low-pass on the model's s0 error at 100 Hz
 
     def __init__(self, model: RobotModel) -> None:
         self.model = model
         self._tables: dict[tuple[float, float], list[float]] = {}
+        self._params_key = tuple(model.p.as_dict().items())
         self._s0_bias = 0.0  # learnt error of the model's s0 (m), measured minus model
 
     def _table(self, v: float, w: float) -> list[float]:
         key = (round(v, 9), round(w, 9))
         tab = self._tables.get(key)
         if tab is None:
-            n = self.N_TABLE
-            # Tabulate the offset H(course) - course over one turn of the course angle.
-            raw = [wrap_pi(self.model.heading_for_course(2.0 * math.pi * k / n, v, w) - 2.0 * math.pi * k / n)
-                   for k in range(n)]
-            # dp_min switches between its conditions with kinks, and so does the sideslip at
-            # the set-point pressure; the real pressure lags the set-point and rounds them. A
-            # +-SMOOTH_DEG circular moving average keeps the heading reference's rate free of
-            # steps (a 0.07 rad/s step at a kink set the robot oscillating).
-            h = self.SMOOTH_DEG * n // 360
-            tab = [sum(raw[(k + j) % n] for j in range(-h, h + 1)) / (2 * h + 1) for k in range(n)]
-            tab.append(tab[0])
+            # Shared by every DrivableReference of the same parameters (a campaign of runs
+            # builds each table once): ~0.1 s per (speed, turn rate) pair.
+            gkey = (self._params_key, key)
+            tab = _TABLES.get(gkey)
+            if tab is None:
+                tab = self._build(v, w)
+                if len(_TABLES) > 256:
+                    _TABLES.clear()
+                _TABLES[gkey] = tab
             self._tables[key] = tab
+        return tab
+
+    def _build(self, v: float, w: float) -> list[float]:
+        n = self.N_TABLE
+        raw = [wrap_pi(self.model.heading_for_course(2.0 * math.pi * k / n, v, w) - 2.0 * math.pi * k / n)
+               for k in range(n)]
+        # dp_min switches between its conditions with kinks, and so does the sideslip at
+        # the set-point pressure; the real pressure lags the set-point and rounds them. A
+        # +-SMOOTH_DEG circular moving average keeps the heading reference's rate free of
+        # steps (a 0.07 rad/s step at a kink set the robot oscillating).
+        h = self.SMOOTH_DEG * n // 360
+        tab = [sum(raw[(k + j) % n] for j in range(-h, h + 1)) / (2 * h + 1) for k in range(n)]
+        tab.append(tab[0])
         return tab
 
     def __call__(self, ref: Reference, est: StateEstimate | None = None) -> Reference:

@@ -141,7 +141,7 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
             log.write("/reference", t, (ref.x_m, ref.y_m, ref.psi_rad, ref.v_mps, ref.psi_dot_rps))
             log.write("/errors", t, (ex, ey, epsi, *err.gains))
             log.write("/commands", t, (cmd.omega1_rps, cmd.omega2_rps, cmd.force1_n, cmd.force2_n,
-                                       cmd.saturated, fan.fan_rpm))
+                                       float(cmd.saturated), fan.fan_rpm))
             log.write("/pressure", t, (tr.dp_pa, fan.setpoint_pa, dp_min_true, tr.dp_pa - dp_min_true))
             if use_ekf:
                 log.write("/estimate", t, (est.x_m, est.y_m, est.psi_rad, est.v_mps, est.psi_dot_rps,
