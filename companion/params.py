@@ -509,7 +509,10 @@ def _check_cross(p: Params) -> None:
 
 def describe_table() -> str:
     """The parameter table as Markdown (docs/parameters.md is generated from it)."""
-    rows = ["| name | group | default | unit | range | description |", "|---|---|---|---|---|---|"]
+    rows = ["# Parameters", "",
+            "Generated from `companion/params.py` by `sitl params > docs/parameters.md`; do not edit.",
+            "T2 is Table 2 of Zhang et al., Sensors 2024; 'chosen' defaults are ours, with the reason.",
+            "", "| name | group | default | unit | range | description |", "|---|---|---|---|---|---|"]
     for s in SPECS:
         rng = "/".join(s.choices) if s.choices else f"[{s.lo}, {s.hi}]"
         rows.append(f"| `{s.name}` | {s.group} | {s.default} | {s.unit} | {rng} | {s.doc} |")

@@ -246,9 +246,23 @@ def test_plant_slower_than_controller_refused():
 # --- documentation --------------------------------------------------------------------------
 def test_describe_table_contains_every_parameter():
     table = describe_table()
-    lines = table.splitlines()
+    lines = [ln for ln in table.splitlines() if ln.startswith("|")]
     assert lines[0].startswith("| name | group | default | unit | range |")
     assert len(lines) == len(SPECS) + 2
     for s in SPECS:
         assert f"| `{s.name}` | {s.group} |" in table
     assert "flct/pid" in table
+
+
+def test_docs_parameter_table_is_up_to_date():
+    from pathlib import Path
+    from companion.params import describe_table
+    doc = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
+    assert doc.read_text().strip() == describe_table().strip(), \
+        "docs/parameters.md is stale: run `sitl params > docs/parameters.md`"
+
+
+def test_every_parameter_has_a_unit_and_a_description():
+    from companion.params import SPECS
+    for s in SPECS:
+        assert s.unit and len(s.doc) > 10, s.name
