@@ -1,0 +1,75 @@
+"""The negative-pressure controller: set-points, and the fan loop closed on the plant."""
+
+import math
+
+import pytest
+
+from companion.messages import TrackCommand
+from companion.model import RobotModel
+from companion.params import Params
+from companion.suction import SuctionController
+from sitl.plant import Plant
+
+
+def test_paper_setpoint_is_ks_times_dp_min():
+    p = Params()
+    sc = SuctionController(p)
+    sp, dmin = sc.setpoint(math.pi / 2)
+    assert dmin == pytest.approx(RobotModel(p).dp_min(math.pi / 2))
+    assert sp == pytest.approx(2.0 * dmin)
+
+
+def test_traction_setpoint_never_below_dp_min_and_covers_the_asked_forces():
+    p = Params(pressure_setpoint="traction")
+    sc, m = SuctionController(p), RobotModel(p)
+    # parked: no force asked -> the static conditions times Ks, never below dp_min
+    sp, dmin = sc.setpoint(math.pi / 2, TrackCommand(0.0, 0.0, 0.0, 0.0, 0.0))
+    assert sp >= dmin and sp == pytest.approx(max(dmin, 2.0 * m.dp_static(math.pi / 2)))
+    # a hard pull: the set-point lets each track deliver it with the safety factor
+    big = TrackCommand(0.0, 0.0, 0.0, 40.0, 40.0)
+    sp_big, _ = sc.setpoint(math.pi / 2, big, dp_now=4000.0, v=0.05)
+    assert sp_big > sp
+    fn1, fn2 = m.normal_loads(sp_big / 2.0, math.pi / 2)
+    assert 0.57 * min(fn1, fn2) >= 40.0 - m.mu_delta * m.Ap / (2 * m.k_s) * (4000.0 - sp_big / 2.0) - 1e-6
+
+
+def closed_loop(p, psi, steps, sp_schedule):
+    sc = SuctionController(p)
+    plant = Plant.steady(p, sc.setpoint(psi)[0], psi=psi)
+    out = []
+    for k in range(steps):
+        tr = plant.truth()
+        cmd = sc.update(tr.t_s, psi, tr.dp_pa)
+        plant.step(0.0, 0.0, cmd.fan_rpm, 10)
+        out.append((tr.t_s, tr.dp_pa, cmd.setpoint_pa, cmd.fan_rpm))
+    return out
+
+
+def test_fan_loop_holds_the_setpoint_on_the_plant():
+    p = Params()
+    out = closed_loop(p, math.pi / 2, 500, None)
+    t, dp, sp, _ = out[-1]
+    assert dp == pytest.approx(sp, rel=0.01)  # leakage varies along the wall; the loop takes it out
+
+
+def test_rising_setpoint_passes_at_once_falling_one_is_rate_limited():
+    p = Params()
+    sc = SuctionController(p)
+    up = sc.update(0.0, math.pi / 2, 4000.0)          # heading up: 4335 Pa
+    down = sc.update(0.01, 0.0, 4000.0)                # sideways: 3312 Pa, falls at 3000 Pa/s
+    assert down.setpoint_pa == pytest.approx(up.setpoint_pa - 3000.0 * 0.01)
+    back = sc.update(0.02, math.pi / 2, 4000.0)
+    assert back.setpoint_pa == pytest.approx(up.setpoint_pa)
+
+
+def test_fan_command_is_limited_and_does_not_wind_up():
+    p = Params()
+    sc = SuctionController(p)
+    # a chamber that never responds (dp stuck at 0): the command saturates at fan_max_rpm
+    for k in range(300):
+        cmd = sc.update(k * 0.01, math.pi / 2, 0.0)
+    assert cmd.fan_rpm == pytest.approx(p.fan_max_rpm)
+    # then the pressure is there: the command comes back promptly (no stored windup)
+    for k in range(300, 330):
+        cmd = sc.update(k * 0.01, math.pi / 2, cmd.setpoint_pa)
+    assert cmd.fan_rpm < 0.9 * p.fan_max_rpm
