@@ -498,7 +498,8 @@ class LookupSurface:
         return _triangles(self._flat, self._diag, self._scale, self._nm2, self._row, x, y)
 
 
-def _bilinear(t: list, scale: float, nm2: int, row: int, x: float, y: float):
+def _cell(scale: float, nm2: int, x: float, y: float) -> tuple[int, int, float, float]:
+    """Grid cell (i, j) of the saturated normalised inputs and the position inside it."""
     if x >= 1.0:
         x = 1.0
     elif x <= -1.0:
@@ -521,6 +522,11 @@ def _bilinear(t: list, scale: float, nm2: int, row: int, x: float, y: float):
     if j > nm2:
         j = nm2
     fv = v - j
+    return i, j, fu, fv
+
+
+def _bilinear(t: list, scale: float, nm2: int, row: int, x: float, y: float):
+    i, j, fu, fv = _cell(scale, nm2, x, y)
     b = i * row + 3 * j
     c = b + row
     gu = 1.0 - fu
@@ -535,28 +541,7 @@ def _bilinear(t: list, scale: float, nm2: int, row: int, x: float, y: float):
 
 
 def _triangles(t: list, diag: list, scale: float, nm2: int, row: int, x: float, y: float):
-    if x >= 1.0:
-        x = 1.0
-    elif x <= -1.0:
-        x = -1.0
-    elif x != x:
-        raise ValueError("fuzzy gain scheduler: ey is NaN")
-    if y >= 1.0:
-        y = 1.0
-    elif y <= -1.0:
-        y = -1.0
-    elif y != y:
-        raise ValueError("fuzzy gain scheduler: e_psi is NaN")
-    u = (x + 1.0) * scale
-    i = int(u)
-    if i > nm2:
-        i = nm2
-    fu = u - i
-    v = (y + 1.0) * scale
-    j = int(v)
-    if j > nm2:
-        j = nm2
-    fv = v - j
+    i, j, fu, fv = _cell(scale, nm2, x, y)
     b = i * row + 3 * j  # node (i, j); +3: (i, j+1); +row: (i+1, j)
     if diag[i * (nm2 + 1) + j]:  # split along (i, j)-(i+1, j+1)
         d = b + row + 3

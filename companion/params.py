@@ -460,11 +460,7 @@ class Params:
 
     @classmethod
     def from_toml(cls, path: str | Path, base: "Params | None" = None) -> "Params":
-        with open(path, "rb") as f:
-            try:
-                data = tomllib.load(f)
-            except tomllib.TOMLDecodeError as e:
-                raise ValueError(f"{path}: not valid TOML: {e}") from None
+        data = read_toml(path)
         try:
             return cls.from_mapping(data, base)
         except ValueError as e:
@@ -483,6 +479,15 @@ class Params:
             # A choice may be given by name or by index (as MAVLink parameters carry it).
             over[name] = int(value) if spec.choices and value.isdigit() else value
         return self.replace(**over)
+
+
+def read_toml(path: str | Path) -> dict:
+    """A TOML file's table; a syntax error is refused naming the file."""
+    with open(path, "rb") as f:
+        try:
+            return tomllib.load(f)
+        except tomllib.TOMLDecodeError as e:
+            raise ValueError(f"{path}: not valid TOML: {e}") from None
 
 
 def _spec(name: str) -> ParamSpec:

@@ -27,12 +27,11 @@ Shipped scenarios live in sitl/scenarios/; a name without a path finds them.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from companion.params import Params
+from companion.params import Params, read_toml
 from mission.reference import Pose, ReferenceTrajectory, segment_from_dict
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
@@ -73,11 +72,7 @@ def find(name_or_path: str) -> Path:
 
 def load(name_or_path: str) -> Scenario:
     path = find(name_or_path)
-    with open(path, "rb") as f:
-        try:
-            data = tomllib.load(f)
-        except tomllib.TOMLDecodeError as e:
-            raise ValueError(f"{path}: not valid TOML: {e}") from None
+    data = read_toml(path)
     try:
         return from_dict(data, source=str(path))
     except ValueError as e:
