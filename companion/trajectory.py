@@ -47,7 +47,7 @@ class DrivableReference:
     """
 
     N_TABLE = 180  # 2 deg steps; the sideslip changes by < 1 deg per step
-    SMOOTH_DEG = 6
+    SMOOTH_DEG = 12
     S0_GAIN = 0.1  # per call: a 0.1 s low-pass on the model's s0 error at 100 Hz
 
     def __init__(self, model: RobotModel) -> None:
