@@ -9,9 +9,12 @@ exp_curve_004 with the controller on the true state: settling_time / the paper's
 (10 s, 12.5 s, 28 s, 44 s) + post-settling lateral RMS / 5 mm, or 10 for a run that does
 not settle or does not complete. Gains are drawn log-uniformly. It prints the best
 configurations (and, for FLCT, the best per rule base). The defaults in companion/params.py
-are the best prose configuration of `flct --samples 110 --seed 7`, then re-checked on every
-shipped scenario, and the best PID configuration of `pid --samples 200 --seed 8` that
-completes all four runs. About 5 minutes each on 2 cores.
+came from `flct --samples 110 --seed 7` (the best prose configuration, which also ranked
+first of the three rule bases at their own best gains, then re-checked on every shipped
+scenario) and `pid --samples 200 --seed 8` (the best configuration that completes all four
+runs), run on the code of commit "Drivable reference: sideslip at the heading reference's
+own rate"; later refinements of the drivable reference move the figures a little. About 5
+minutes each on 2 cores.
 """
 
 from __future__ import annotations
