@@ -1,35 +1,107 @@
 """MCAP logging shared by SITL runs and the companion (it lives here because the companion
 logs aboard the robot and never imports sitl).
 
-Channels carry JSON with a registered JSON schema (PlotJuggler refuses schema-less
-channels); events go on a foxglove.Log channel. log_time is the run's clock (sim time in
-SITL) added to a fixed epoch stored in the metadata, so Foxglove plays a SITL run in
-simulated time. The writer flushes its chunk every ``flush_period_s`` of log time: a
-process killed with SIGKILL loses at most that much (field-notes.md section 2).
+What a log holds:
+- numeric series (``channel`` / ``write``): JSON messages with a registered JSON schema
+  (PlotJuggler refuses schema-less channels), one flat record per sample with ``t_s``;
+- events on ``/events`` as ``foxglove.Log``;
+- the robot on the wall (``write_pose``): ``foxglove.FrameTransform`` on ``/tf`` (parent
+  ``wall``, child ``base_link``) and ``foxglove.PoseInFrame`` on ``/pose``, so Foxglove's 3D
+  panel shows it without a converter;
+- metadata (``clock``: the epoch; ``version``: the project version and git commit; whatever
+  the caller adds, e.g. ``run`` and ``params``) and attachments (the scenario file).
+
+log_time (and publish_time) is the run's clock (sim time in SITL) added to a fixed epoch
+stored in the ``clock`` metadata, so Foxglove plays a SITL run in simulated time.
+
+Crash survival (field-notes.md section 2): schema, channel, metadata and attachment records
+go to the file at once, outside chunks; messages are gathered in a chunk that is closed,
+compressed and handed to the OS every ``flush_period_s`` of log time (0.5 s), at a sample
+boundary. A process killed with SIGKILL therefore loses at most the chunk in progress: under
+0.5 s of log time (measured by tests/test_mcap_crash.py). ``fsync_period_s`` (off in SITL;
+a few seconds aboard) also fsyncs, for power loss. SIGTERM: :func:`install_sigterm_handler`
+(installed by default when the log is opened in the main thread and SIGTERM has its default
+action) finishes every open log and then lets the signal terminate the process as before.
+
+The writer is this module's own, not ``mcap.writer.Writer``: that one builds a dataclass and
+makes a dozen small writes per message (about 4 us); here a message is one ``struct.pack``
+and a list append, and the indexes are arrays. The records around the messages (header,
+schemas, chunk index, statistics, footer...) are written with the mcap package's record
+classes, so the file is what the mcap readers expect (tests decode it with them).
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import re
+import signal
+import struct
+import sys
+import threading
+import weakref
+import zlib
+from array import array
+from collections import defaultdict
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Iterable
 
-from mcap.writer import CompressionType, Writer
+import zstandard
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (Attachment, AttachmentIndex, Channel, ChunkIndex, DataEnd, Footer, Header,
+                          Metadata, MetadataIndex, Schema, Statistics, SummaryOffset)
 
 # 2026-01-01T00:00:00Z: SITL log times are this epoch plus sim time.
 SIM_EPOCH_NS = 1_767_225_600 * 1_000_000_000
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+_TIME = {"type": "object", "title": "time",
+         "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0}}}
+_VEC3 = {"type": "object", "title": "foxglove.Vector3",
+         "properties": {k: {"type": "number"} for k in ("x", "y", "z")}}
+_QUAT = {"type": "object", "title": "foxglove.Quaternion",
+         "properties": {k: {"type": "number"} for k in ("x", "y", "z", "w")}}
 
 FOXGLOVE_LOG_SCHEMA = {
     "title": "foxglove.Log", "type": "object",
     "properties": {
-        "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
+        "timestamp": _TIME,
         "level": {"type": "integer", "description": "1 debug, 2 info, 3 warning, 4 error, 5 fatal"},
         "message": {"type": "string"}, "name": {"type": "string"},
         "file": {"type": "string"}, "line": {"type": "integer"},
     },
 }
+FOXGLOVE_FRAME_TRANSFORM_SCHEMA = {
+    "title": "foxglove.FrameTransform", "type": "object",
+    "description": "A transform between two reference frames in 3D space",
+    "properties": {
+        "timestamp": _TIME,
+        "parent_frame_id": {"type": "string"}, "child_frame_id": {"type": "string"},
+        "translation": _VEC3, "rotation": _QUAT,
+    },
+}
+FOXGLOVE_POSE_IN_FRAME_SCHEMA = {
+    "title": "foxglove.PoseInFrame", "type": "object",
+    "description": "A timestamped pose for an object or reference frame in 3D space",
+    "properties": {
+        "timestamp": _TIME, "frame_id": {"type": "string"},
+        "pose": {"type": "object", "title": "foxglove.Pose",
+                 "properties": {"position": _VEC3, "orientation": _QUAT}},
+    },
+}
 LOG_LEVEL = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
+
+# Message record: opcode, record length, channel id, sequence, log_time, publish_time.
+_MSG_HDR = struct.Struct("<BQHIQQ")
+_MSG_OVERHEAD = _MSG_HDR.size  # 31 bytes
+# Chunk record up to its compression string's length; message index record up to its entries.
+_CHUNK_HDR = struct.Struct("<BQQQQII")
+_MI_HDR = struct.Struct("<BQHI")
+_LITTLE = sys.byteorder == "little"
+_CDR_LE = b"\x00\x01\x00\x00"  # CDR encapsulation header: plain CDR, little-endian
 
 
 def _number_schema(title: str, fields: Iterable[str]) -> dict:
@@ -37,60 +109,225 @@ def _number_schema(title: str, fields: Iterable[str]) -> dict:
             "properties": {"t_s": {"type": "number"}, **{f: {"type": ["number", "null"]} for f in fields}}}
 
 
+@lru_cache(maxsize=1)
+def project_version() -> dict[str, str]:
+    """The project version (package metadata), the git commit when run from a checkout (read
+    from .git without running git), and the versions of Python and mcap."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    def ver(name: str) -> str:
+        try:
+            return version(name)
+        except PackageNotFoundError:
+            return "unknown"
+
+    out = {"wallclimb": ver("wallclimb"), "mcap": ver("mcap"), "python": platform.python_version(),
+           "git_commit": ""}
+    git = Path(__file__).resolve().parents[1] / ".git"
+    try:
+        head = (git / "HEAD").read_text().strip()
+        if head.startswith("ref: "):
+            ref = head[5:]
+            refp = git / ref
+            if refp.exists():
+                head = refp.read_text().strip()
+            else:
+                head = next((ln.split()[0] for ln in (git / "packed-refs").read_text().splitlines()
+                             if ln.endswith(" " + ref)), "")
+        out["git_commit"] = head
+    except OSError:
+        pass
+    return out
+
+
+def yaw_quaternion(psi: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of a rotation by psi about the wall normal (z)."""
+    return 0.0, 0.0, math.sin(0.5 * psi), math.cos(0.5 * psi)
+
+
+# ---------------------------------------------------------------------------------------
+# SIGTERM: finish every open log, then die of the signal as before.
+# ---------------------------------------------------------------------------------------
+_OPEN_LOGS: "weakref.WeakSet[McapLog]" = weakref.WeakSet()
+_handler_installed = False
+
+
+def _on_sigterm(signum, frame) -> None:
+    for log in list(_OPEN_LOGS):
+        if log._busy:  # interrupted inside a write: that write finishes the log
+            log._term_pending = True
+        else:
+            log.close()
+    if not any(log._term_pending for log in list(_OPEN_LOGS)):
+        _die(signum)
+
+
+def _die(signum: int) -> None:
+    signal.signal(signum, signal.SIG_DFL)
+    os.kill(os.getpid(), signum)
+
+
+def install_sigterm_handler() -> bool:
+    """Finish open logs on SIGTERM (Python's default action leaves an unfinished file). Only
+    in the main thread, and only over the default action: an application with its own handler
+    should call ``McapLog.close`` from it. Returns whether the handler is in place."""
+    global _handler_installed
+    if _handler_installed:
+        return True
+    if threading.current_thread() is not threading.main_thread():
+        return False
+    if signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        return False
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    _handler_installed = True
+    return True
+
+
 class McapLog:
     """A run's MCAP file. ``channel(topic, fields)`` declares a numeric series once;
     ``write(topic, t_s, values)`` appends a sample (values in declared field order)."""
 
-    def __init__(self, path: str | Path, *, profile: str = "", flush_period_s: float = 1.0,
-                 chunk_size: int = 256 * 1024, epoch_ns: int = SIM_EPOCH_NS) -> None:
+    def __init__(self, path: str | Path, *, profile: str = "", flush_period_s: float = 0.5,
+                 chunk_size: int = 512 * 1024, epoch_ns: int = SIM_EPOCH_NS, fsync_period_s: float = 0.0,
+                 zstd_level: int = 1, sigterm: bool = True, encoding: str = "json") -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._f = open(self.path, "wb")
-        self._w = Writer(self._f, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        self._w.start(profile=profile, library="wallclimb")
         self.epoch_ns = epoch_ns
+        self.encoding = encoding
         self.flush_period_s = flush_period_s
+        self.fsync_period_s = fsync_period_s
+        self._chunk_size = chunk_size
+        self._zstd = zstandard.ZstdCompressor(level=zstd_level)
         self._next_flush = flush_period_s
-        self._channels: dict[str, tuple[int, tuple[str, ...], str]] = {}
+        self._next_fsync = fsync_period_s if fsync_period_s > 0 else math.inf
+        self._pos = 0
+        self._rb = RecordBuilder()
+        self._schemas: dict[int, Schema] = {}
+        self._schema_ids: dict[tuple[str, str], int] = {}
+        self._chans: dict[int, Channel] = {}
+        self._channels: dict[str, tuple[int, Any]] = {}
+        self._json_topics: dict[str, int] = {}
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._attachment_indexes: list[AttachmentIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._counts: defaultdict[int, int] = defaultdict(int)
+        self._msg_start = None
+        self._msg_end = 0
+        self._chunk_count = 0
         self._seq = 0
-        self._log_ch = self._register("/events", FOXGLOVE_LOG_SCHEMA, "foxglove.Log")
+        self._new_chunk()
         self.messages_written = 0
+        self.bytes_raw = 0
         self._closed = False
-        self._w.add_metadata("clock", {"epoch_ns": str(epoch_ns), "time_base": "sim"})
+        self._busy = False
+        self._term_pending = False
 
-    def _register(self, topic: str, schema: dict, name: str) -> int:
-        sid = self._w.register_schema(name=name, encoding="jsonschema",
-                                      data=json.dumps(schema).encode())
-        return self._w.register_channel(topic=topic, message_encoding="json", schema_id=sid)
+        self._raw(MCAP_MAGIC)
+        version = project_version()
+        Header(profile, f"wallclimb/{version['wallclimb']}").write(self._rb)
+        self._emit()
+        self._log_ch = self._register("/events", FOXGLOVE_LOG_SCHEMA, "foxglove.Log")
+        self._tf_ch = self._pose_ch = None
+        self.metadata("clock", {"epoch_ns": epoch_ns, "time_base": "sim"})
+        self.metadata("version", version)
+        self._f.flush()
+        _OPEN_LOGS.add(self)
+        if sigterm:
+            install_sigterm_handler()
 
-    def channel(self, topic: str, fields: Iterable[str], title: str | None = None) -> None:
+    # -- low level -----------------------------------------------------------------------
+    def _raw(self, data: bytes) -> None:
+        self._f.write(data)
+        self._pos += len(data)
+
+    def _emit(self) -> int:
+        """Write the record builder's content to the file; returns its offset."""
+        off = self._pos
+        self._raw(self._rb.end())
+        return off
+
+    def _new_chunk(self) -> None:
+        self._parts: list[bytes] = []
+        self._index: defaultdict[int, array] = defaultdict(lambda: array("Q"))
+        self._off = 0
+
+    def _register(self, topic: str, schema: dict | str, name: str, schema_encoding: str = "jsonschema",
+                  message_encoding: str = "json") -> int:
+        data = (json.dumps(schema) if isinstance(schema, dict) else schema).encode()
+        key = (name, schema_encoding, data)
+        sid = self._schema_ids.get(key)
+        if sid is None:
+            sid = len(self._schemas) + 1
+            s = Schema(id=sid, name=name, encoding=schema_encoding, data=data)
+            self._schemas[sid] = s
+            self._schema_ids[key] = sid
+            s.write(self._rb)
+        cid = len(self._chans) + 1
+        ch = Channel(id=cid, topic=topic, message_encoding=message_encoding, schema_id=sid, metadata={})
+        self._chans[cid] = ch
+        ch.write(self._rb)
+        self._emit()
+        self._f.flush()
+        return cid
+
+    # -- channels ------------------------------------------------------------------------
+    def channel(self, topic: str, fields: Iterable[str], title: str | None = None,
+                encoding: str | None = None) -> None:
+        """Declare a numeric series: ``t_s`` and ``fields``, all float64. ``encoding`` is
+        ``json`` (JSON schema; NaN and None written as null) or ``cdr`` (a ros2msg schema of
+        float64 fields, ROS 2 CDR little-endian: one struct.pack, about 20x cheaper than the
+        JSON text; Foxglove and PlotJuggler read both). Default: the log's ``encoding``."""
         fields = tuple(fields)
-        name = title or "wallclimb" + topic.replace("/", ".")
-        cid = self._register(topic, _number_schema(name, fields), name)
-        # A %-template: formatting a flat record this way costs about a third of building it
-        # field by field (measured by bench/bench_closed_loop.py's log on/off figures).
-        tmpl = "{" + ",".join(f'"{f}":%r' for f in ("t_s",) + fields) + "}"
-        self._channels[topic] = (cid, fields, tmpl)
+        encoding = encoding or self.encoding
+        if encoding == "json":
+            name = title or "wallclimb" + topic.replace("/", ".")
+            cid = self._register(topic, _number_schema(name, fields), name)
+            # %.17g round-trips every double exactly and costs 40% less than %r.
+            tmpl = "{" + ",".join(f'"{f}":%.17g' for f in ("t_s",) + fields) + "}"
+            all_fields = ("t_s",) + fields
+
+            def enc(vals, tmpl=tmpl, all_fields=all_fields):
+                try:
+                    if math.isfinite(sum(vals)):
+                        return (tmpl % vals).encode()
+                except TypeError:  # a None among them
+                    pass
+                return ("{" + ",".join(
+                    f'"{n}":' + ("null" if v is None or not math.isfinite(v) else "%.17g" % v)
+                    for n, v in zip(all_fields, vals)) + "}").encode()
+        elif encoding == "cdr":
+            name = title or "wallclimb_msgs/msg/" + "".join(
+                w.capitalize() for w in re.split(r"[/_.]", topic) if w)
+            text = "".join(f"float64 {f}\n" for f in ("t_s",) + fields)
+            cid = self._register(topic, text, name, schema_encoding="ros2msg", message_encoding="cdr")
+            pack = struct.Struct("<4s%dd" % (len(fields) + 1)).pack
+
+            def enc(vals, pack=pack):
+                try:
+                    return pack(_CDR_LE, *vals)
+                except (struct.error, TypeError):
+                    return pack(_CDR_LE, *(math.nan if v is None else float(v) for v in vals))
+        else:
+            raise ValueError(f"unknown encoding {encoding!r} (json or cdr)")
+        self._channels[topic] = (cid, enc)
+
+    def json_channel(self, topic: str, schema: dict, name: str | None = None) -> None:
+        """A channel of arbitrary JSON records (``write_json``) under a JSON schema."""
+        self._json_topics[topic] = self._register(topic, schema, name or schema.get("title", topic))
 
     def _t_ns(self, t_s: float) -> int:
-        return self.epoch_ns + int(round(t_s * 1e9))
+        return self.epoch_ns + round(t_s * 1e9)
 
     def write(self, topic: str, t_s: float, values: Iterable[Any]) -> None:
         """One sample: values are numbers in the declared field order (pass booleans as
-        0/1); NaN, inf and None become null."""
-        cid, fields, tmpl = self._channels[topic]
-        vals = (t_s, *values)
-        try:
-            fast = math.isfinite(sum(vals))
-        except TypeError:  # a None among them
-            fast = False
-        if fast:
-            text = tmpl % vals
-        else:
-            text = "{" + ",".join(
-                f'"{n}":' + ("null" if v is None or not math.isfinite(v) else repr(float(v)))
-                for n, v in zip(("t_s",) + fields, vals)) + "}"
-        self._add(cid, t_s, text.encode())
+        0/1); NaN, inf and None become null in JSON, NaN in CDR."""
+        cid, enc = self._channels[topic]
+        self._add(cid, t_s, enc((t_s, *values)))
+
+    def write_json(self, topic: str, t_s: float, record: dict) -> None:
+        self._add(self._json_topics[topic], t_s, json.dumps(record).encode())
 
     def event(self, t_s: float, message: str, level: str = "info", name: str = "wallclimb") -> None:
         ns = self._t_ns(t_s)
@@ -98,28 +335,172 @@ class McapLog:
                "level": LOG_LEVEL[level], "message": message, "name": name, "file": "", "line": 0}
         self._add(self._log_ch, t_s, json.dumps(rec).encode())
 
-    def _add(self, cid: int, t_s: float, data: bytes) -> None:
-        ns = self._t_ns(t_s)
-        self._seq += 1
-        self._w.add_message(channel_id=cid, log_time=ns, data=data, publish_time=ns, sequence=self._seq)
-        self.messages_written += 1
-        if t_s >= self._next_flush:
-            self._w.flush()
-            self._f.flush()
-            self._next_flush = t_s + self.flush_period_s
+    # -- the robot on the wall -----------------------------------------------------------
+    def pose_channels(self, pose_topic: str | None = "/pose", tf_topic: str | None = "/tf") -> None:
+        """Register foxglove.FrameTransform on ``tf_topic`` and foxglove.PoseInFrame on
+        ``pose_topic`` (either may be None). ``write_pose`` calls this on first use."""
+        if tf_topic and self._tf_ch is None:
+            self._tf_ch = self._register(tf_topic, FOXGLOVE_FRAME_TRANSFORM_SCHEMA, "foxglove.FrameTransform")
+        if pose_topic and self._pose_ch is None:
+            self._pose_ch = self._register(pose_topic, FOXGLOVE_POSE_IN_FRAME_SCHEMA, "foxglove.PoseInFrame")
+        self._pose_registered = True
 
+    def write_pose(self, t_s: float, x: float, y: float, psi: float, frame: str = "wall",
+                   child: str = "base_link") -> None:
+        """The robot's pose on the wall plane (x, y in m, heading psi in rad about the wall
+        normal): a FrameTransform frame -> child and a PoseInFrame in ``frame``."""
+        if not getattr(self, "_pose_registered", False):
+            self.pose_channels()
+        ns = self._t_ns(t_s)
+        sec, nsec = divmod(ns, 1_000_000_000)
+        qz, qw = math.sin(0.5 * psi), math.cos(0.5 * psi)
+        if not math.isfinite(x + y + psi):
+            return  # Foxglove's JSON has no NaN; a missing pose is simply not sent
+        if self._tf_ch is not None:
+            self._add(self._tf_ch, t_s, (
+                '{"timestamp":{"sec":%d,"nsec":%d},"parent_frame_id":"%s","child_frame_id":"%s",'
+                '"translation":{"x":%r,"y":%r,"z":0.0},"rotation":{"x":0.0,"y":0.0,"z":%r,"w":%r}}'
+                % (sec, nsec, frame, child, x, y, qz, qw)).encode())
+        if self._pose_ch is not None:
+            self._add(self._pose_ch, t_s, (
+                '{"timestamp":{"sec":%d,"nsec":%d},"frame_id":"%s","pose":{"position":'
+                '{"x":%r,"y":%r,"z":0.0},"orientation":{"x":0.0,"y":0.0,"z":%r,"w":%r}}}'
+                % (sec, nsec, frame, x, y, qz, qw)).encode())
+
+    # -- messages and chunks -------------------------------------------------------------
+    def _add(self, cid: int, t_s: float, data: bytes) -> None:
+        if t_s >= self._next_flush:  # before the message: chunks hold whole samples
+            self._next_flush = t_s + self.flush_period_s
+            self.flush()
+        self._busy = True
+        ns = self.epoch_ns + round(t_s * 1e9)
+        self._seq += 1
+        n = len(data)
+        self._parts.append(_MSG_HDR.pack(5, 22 + n, cid, self._seq, ns, ns) + data)
+        self._index[cid].extend((ns, self._off))
+        self._off += _MSG_OVERHEAD + n
+        self._counts[cid] += 1
+        self.messages_written += 1
+        self._busy = False
+        if self._off >= self._chunk_size:
+            self._finish_chunk()
+        if self._term_pending:
+            self.close()
+            _die(signal.SIGTERM)
+
+    def _finish_chunk(self) -> None:
+        if not self._parts:
+            return
+        raw = b"".join(self._parts)
+        comp = self._zstd.compress(raw)
+        t0 = min(min(a[0::2]) for a in self._index.values())
+        t1 = max(max(a[0::2]) for a in self._index.values())
+        if self._msg_start is None or t0 < self._msg_start:
+            self._msg_start = t0
+        if t1 > self._msg_end:
+            self._msg_end = t1
+        # Chunk record: start, end, uncompressed size and CRC, compression, records.
+        chunk = b"".join((_CHUNK_HDR.pack(Opcode.CHUNK, 8 + 8 + 8 + 4 + 8 + 8 + len(comp), t0, t1, len(raw),
+                                          zlib.crc32(raw), 4), b"zstd", struct.pack("<Q", len(comp)), comp))
+        chunk_off = self._pos
+        pieces = [chunk]
+        off = chunk_off + len(chunk)
+        mi_start = off
+        offsets = {}
+        for cid, idx in self._index.items():
+            if not _LITTLE:
+                idx.byteswap()
+            body = idx.tobytes()
+            rec = _MI_HDR.pack(Opcode.MESSAGE_INDEX, 6 + len(body), cid, len(body)) + body
+            offsets[cid] = off
+            off += len(rec)
+            pieces.append(rec)
+        self._raw(b"".join(pieces))
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=t0, message_end_time=t1, chunk_start_offset=chunk_off,
+            chunk_length=len(chunk), message_index_offsets=offsets, message_index_length=off - mi_start,
+            compression="zstd", compressed_size=len(comp), uncompressed_size=len(raw)))
+        self._chunk_count += 1
+        self.bytes_raw += len(raw)
+        self._new_chunk()
+
+    def flush(self) -> None:
+        """Close the chunk in progress and hand the file to the OS (no fsync unless
+        fsync_period_s has passed in log time)."""
+        self._finish_chunk()
+        self._f.flush()
+        if self._next_flush >= self._next_fsync:
+            os.fsync(self._f.fileno())
+            self._next_fsync = self._next_flush + self.fsync_period_s
+
+    # -- metadata and attachments --------------------------------------------------------
     def metadata(self, name: str, values: dict[str, Any]) -> None:
-        self._w.add_metadata(name, {k: str(v) for k, v in values.items()})
+        Metadata(name=name, metadata={k: str(v) for k, v in values.items()}).write(self._rb)
+        length = self._rb.count
+        off = self._emit()
+        self._metadata_indexes.append(MetadataIndex(offset=off, length=length, name=name))
+        self._f.flush()
 
     def attachment(self, name: str, data: bytes, media_type: str = "text/plain", t_s: float = 0.0) -> None:
         ns = self._t_ns(t_s)
-        self._w.add_attachment(create_time=ns, log_time=ns, name=name, media_type=media_type, data=data)
+        Attachment(create_time=ns, log_time=ns, name=name, media_type=media_type, data=data).write(self._rb)
+        length = self._rb.count
+        off = self._emit()
+        self._attachment_indexes.append(AttachmentIndex(
+            offset=off, length=length, create_time=ns, log_time=ns, data_size=len(data), name=name,
+            media_type=media_type))
+        self._f.flush()
 
+    # -- the end -------------------------------------------------------------------------
     def close(self) -> None:
-        if not self._closed:
-            self._closed = True
-            self._w.finish()
-            self._f.close()
+        """Finish the file: last chunk, data end, summary (schemas, channels, statistics,
+        chunk/attachment/metadata indexes, summary offsets), footer, magic."""
+        if self._closed:
+            return
+        self._closed = True
+        _OPEN_LOGS.discard(self)
+        self._finish_chunk()
+        DataEnd(0).write(self._rb)
+        self._emit()
+        summary_start = self._pos
+        sb = RecordBuilder()
+        offsets: list[SummaryOffset] = []
+
+        def group(opcode, records):
+            start = sb.count
+            for r in records:
+                r.write(sb)
+            if sb.count > start:
+                offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
+                                             group_length=sb.count - start))
+
+        stats = Statistics(
+            message_count=self.messages_written, schema_count=len(self._schemas),
+            channel_count=len(self._chans), attachment_count=len(self._attachment_indexes),
+            metadata_count=len(self._metadata_indexes), chunk_count=self._chunk_count,
+            message_start_time=self._msg_start or 0, message_end_time=self._msg_end,
+            channel_message_counts=dict(self._counts))
+        group(Opcode.SCHEMA, self._schemas.values())
+        group(Opcode.CHANNEL, self._chans.values())
+        group(Opcode.STATISTICS, [stats])
+        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.ATTACHMENT_INDEX, self._attachment_indexes)
+        group(Opcode.METADATA_INDEX, self._metadata_indexes)
+        summary_offset_start = summary_start + sb.count
+        for o in offsets:
+            o.write(sb)
+        summary = sb.end()
+        crc = zlib.crc32(summary)
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, summary_offset_start), crc)
+        self._raw(summary)
+        Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
+               summary_crc=crc).write(self._rb)
+        self._emit()
+        self._raw(MCAP_MAGIC)
+        self._f.flush()
+        if self.fsync_period_s > 0:
+            os.fsync(self._f.fileno())
+        self._f.close()
 
     def __enter__(self) -> "McapLog":
         return self
