@@ -19,8 +19,10 @@ the paper's figures 11-26 do, and prints their metrics side by side.
 
 The metrics match the runner's when the log holds every control tick (log_rate_hz equal to
 ctrl_rate_hz). At the default log_rate_hz (50 Hz, the runner's metrics at 100 Hz) they are
-the same definitions on every other sample: RMS and means agree to a fraction of a percent,
-the settling time to within one log period; ``sample_rate_note`` says so. The NEES of EKF
+the same definitions on every other sample: means and the lateral RMS agree to a fraction of
+a percent, the heading RMS to a few percent (the heading error has a tick-to-tick ripple that
+50 Hz sampling aliases: 3% on a 20 s paper_circle), the settling time to within one log
+period; ``sample_rate_note`` says so. The NEES of EKF
 runs needs the full covariance, which the log does not hold (only its position and heading
 sigmas): it is not recomputed.
 """
