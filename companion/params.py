@@ -209,6 +209,64 @@ SPECS: tuple[ParamSpec, ...] = (
     _p("estimator", "truth", "-", None, None, "sim",
        "What the controllers see: 'ekf' the estimator fed by the sensor models, 'truth' the "
        "plant's true state (for comparison).", ("truth", "ekf")),
+    # --- MAVLink vehicle endpoint (companion/mavlink/) ----------------------------------
+    _p("mav_sysid", 1, "-", 1, 255, "mavlink", "MAVLink system id of the vehicle (component id is always 1)."),
+    _p("mav_autopilot", "ardupilot", "-", None, None, "mavlink",
+       "Autopilot identity in HEARTBEAT: 'ardupilot' (MAV_AUTOPILOT_ARDUPILOTMEGA, Rover mode "
+       "numbers, C-cast integer parameters, mission item 0 is home) or 'px4' (PX4 main/sub "
+       "modes, byte-wise integer parameters, no home item). Both encodings are accepted in "
+       "DO_SET_MODE/SET_MODE either way. Chosen 'ardupilot': MAVSDK, MAVProxy and QGC each "
+       "start a mission with it (docs/mavlink.md).", ("ardupilot", "px4")),
+    _p("mav_local_scale", "spec", "-", None, None, "mavlink",
+       "Scaling of x, y of MISSION_ITEM_INT in local frames: 'spec' metres x 1e4 (MAVLink "
+       "spec, pymavlink, MAVSDK MissionRaw), 'e7' metres x 1e7 (what MAVProxy and QGC send).",
+       ("spec", "e7")),
+    _p("tel_attitude_hz", 10.0, "Hz", 0.0, 100.0, "mavlink", "ATTITUDE rate; 0 = off."),
+    _p("tel_position_hz", 5.0, "Hz", 0.0, 100.0, "mavlink",
+       "LOCAL_POSITION_NED and GLOBAL_POSITION_INT rate; 0 = off."),
+    _p("tel_status_hz", 1.0, "Hz", 0.0, 50.0, "mavlink", "SYS_STATUS rate; 0 = off."),
+    _p("tel_pressure_hz", 5.0, "Hz", 0.0, 100.0, "mavlink",
+       "SCALED_PRESSURE (chamber dp) and NAMED_VALUE_FLOAT DP_SP/DP_MIN/DP_MARGIN rate; 0 = off."),
+    _p("tel_outputs_hz", 2.0, "Hz", 0.0, 100.0, "mavlink",
+       "NAMED_VALUE_FLOAT TRK_L/TRK_R (sprocket rad/s) and FAN_RPM rate; 0 = off."),
+    _p("tel_mission_hz", 1.0, "Hz", 0.0, 50.0, "mavlink", "MISSION_CURRENT rate (also sent on change)."),
+    _p("mis_max_items", 500, "-", 1, 65535, "mavlink",
+       "Largest mission accepted; a longer MISSION_COUNT is refused with MAV_MISSION_NO_SPACE."),
+    _p("mis_timeout_s", 0.5, "s", 0.05, 10.0, "mavlink",
+       "Upload: time without the requested item before the request is repeated."),
+    _p("mis_retries", 5, "-", 0, 50, "mavlink",
+       "Upload: repeats of an unanswered item request before the transfer is cancelled "
+       "(the stored mission is kept)."),
+    _p("mis_speed_mps", 0.05, "m/s", 0.005, 1.0, "mavlink",
+       "Mission speed until a DO_CHANGE_SPEED. Chosen: between the paper's 0.04 and 0.06 m/s."),
+    _p("mis_pivot_dps", 20.0, "deg/s", 1.0, 180.0, "mavlink", "Turn rate of the pivots at mission corners."),
+    _p("mis_corner_deg", 2.0, "deg", 0.0, 90.0, "mavlink",
+       "Heading changes below this at a corner are driven without a pivot."),
+    _p("wall_x_min_m", 0.0, "m", -1e4, 1e4, "mavlink", "Wall bounds: left edge (wall X)."),
+    _p("wall_x_max_m", 10.0, "m", -1e4, 1e4, "mavlink", "Wall bounds: right edge (wall X)."),
+    _p("wall_y_min_m", 0.0, "m", -1e4, 1e4, "mavlink", "Wall bounds: bottom edge (wall Y)."),
+    _p("wall_y_max_m", 10.0, "m", -1e4, 1e4, "mavlink", "Wall bounds: top edge (wall Y)."),
+    _p("wall_margin_m", 0.2, "m", 0.0, 10.0, "mavlink",
+       "Mission positions (and circle extents) must stay this far inside the wall bounds "
+       "(about half the robot's size)."),
+    _p("origin_lat_deg", 47.397742, "deg", -90.0, 90.0, "mavlink",
+       "Latitude that wall point (0, 0) is drawn at on a ground station's map. The wall X axis "
+       "maps to east and Y (up) to north. Over MAVLink it travels as float32 (~0.5 m)."),
+    _p("origin_lon_deg", 8.545594, "deg", -180.0, 180.0, "mavlink", "Longitude of wall point (0, 0)."),
+    # --- failsafes (companion/failsafe.py) ---------------------------------------------
+    _p("fs_gcs_timeout_s", 5.0, "s", 0.5, 600.0, "failsafe",
+       "Ground-station heartbeat lost for this long while armed (after one was heard): GCS failsafe."),
+    _p("fs_gcs_action", "hold", "-", None, None, "failsafe",
+       "Action of the GCS failsafe: 'hold' (tracks stopped, suction at its set-point), "
+       "'stop' (tracks stopped, full suction), 'none' (report only).", ("hold", "stop", "none")),
+    _p("fs_persist_s", 1.5, "s", 0.0, 60.0, "failsafe",
+       "A failsafe condition must persist this long before it acts (ArduPilot Rover: 1.5 s)."),
+    _p("fs_ekf_action", "stop", "-", None, None, "failsafe",
+       "Action when the estimator reports FAILED health.", ("hold", "stop", "none")),
+    _p("fs_dp_action", "stop", "-", None, None, "failsafe",
+       "Action when the chamber dp stays below dp_min.", ("hold", "stop", "none")),
+    _p("fs_dp_persist_s", 0.2, "s", 0.0, 60.0, "failsafe",
+       "Persistence of the suction failsafe (shorter: a robot below dp_min may slide)."),
 )
 
 # --- sensors (SITL's sensor models) and the estimator ------------------------------------

@@ -1,0 +1,60 @@
+"""Failsafes, declared: trigger, persistence, action (ArduPilot Rover is the reference: a
+condition must persist before it acts; for a wall robot the safe state keeps the suction).
+
+Actions
+- 'hold': mode HOLD: tracks stopped, suction at its set-point.
+- 'stop': mode HOLD and full suction (fan at fan_max_rpm) until the condition clears.
+- 'none': reported only.
+Every trigger and clearing raises a STATUSTEXT and is logged. The mission-done event is not
+a fault and is handled by the mission executor (action: HOLD).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+
+@dataclass
+class Failsafe:
+    name: str
+    trigger: Callable[[], bool]  # True while the condition holds
+    persist: Callable[[], float]  # s the condition must hold before acting
+    action: Callable[[], str]  # 'hold' | 'stop' | 'none'
+    text: str
+    since: float | None = None
+    active: bool = False
+
+    def update(self, now: float) -> str | None:
+        """'triggered', 'cleared' or None."""
+        if self.trigger():
+            if self.since is None:
+                self.since = now
+            if not self.active and now - self.since >= self.persist():
+                self.active = True
+                return "triggered"
+        else:
+            self.since = None
+            if self.active:
+                self.active = False
+                return "cleared"
+        return None
+
+
+class Failsafes:
+    def __init__(self, items: list[Failsafe], on_event: Callable[[Failsafe, str], None]) -> None:
+        self.items = items
+        self.on_event = on_event
+
+    def update(self, now: float) -> None:
+        for fs in self.items:
+            ev = fs.update(now)
+            if ev:
+                self.on_event(fs, ev)
+
+    @property
+    def active(self) -> list[Failsafe]:
+        return [f for f in self.items if f.active]
+
+    def full_suction(self) -> bool:
+        return any(f.active and f.action() == "stop" for f in self.items)

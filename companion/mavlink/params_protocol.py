@@ -1,0 +1,197 @@
+"""The MAVLink parameter protocol over the one parameter table (companion/params.py).
+
+- Exposed: every parameter except the SITL-only groups (sensor models, simulation).
+- Ids: MAVLink allows 16 characters; a longer name is sent as its first 11 characters,
+  '_' and 4 hex digits of its CRC-32 (stable, unique, checked at import). ``param_id_of``
+  and ``name_of`` convert.
+- Types: floats REAL32; integers INT32; choices UINT8 holding the choice's index.
+  Integers are encoded byte-wise (the int's bytes in the float field) with the PX4 identity
+  and C-cast (float(value)) with the ArduPilot identity, as those clients expect;
+  AUTOPILOT_VERSION announces which.
+- PARAM_SET is checked against the range and cross-constraints of the table; a refused set
+  is answered with PARAM_VALUE carrying the old value and a STATUSTEXT with the reason.
+- Persistence: values that differ from the start-up configuration are written (atomically)
+  to a JSON file and applied again at the next start.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import struct
+import zlib
+from pathlib import Path
+from typing import Callable
+
+from companion.params import SPECS, Params, ParamSpec
+
+HIDDEN_GROUPS = {"sensors", "sim"}
+MAV_PARAM_TYPE_UINT8, MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32 = 1, 6, 9
+
+
+def param_id_of(name: str) -> str:
+    if len(name) <= 16:
+        return name
+    return f"{name[:11]}_{zlib.crc32(name.encode()) & 0xFFFF:04x}"
+
+
+EXPOSED: tuple[ParamSpec, ...] = tuple(s for s in SPECS if s.group not in HIDDEN_GROUPS)
+_ID_TO_SPEC = {param_id_of(s.name): s for s in EXPOSED}
+assert len(_ID_TO_SPEC) == len(EXPOSED), "parameter id collision"
+_INDEX = {s.name: k for k, s in enumerate(EXPOSED)}
+
+
+def name_of(param_id: str) -> str | None:
+    s = _ID_TO_SPEC.get(param_id)
+    return s.name if s else None
+
+
+def mav_type(spec: ParamSpec) -> int:
+    if spec.choices:
+        return MAV_PARAM_TYPE_UINT8
+    return MAV_PARAM_TYPE_INT32 if spec.kind is int else MAV_PARAM_TYPE_REAL32
+
+
+def encode(spec: ParamSpec, value, bytewise: bool) -> float:
+    """The float that PARAM_VALUE carries for ``value``."""
+    if spec.choices:
+        iv = spec.choices.index(value)
+    elif spec.kind is int:
+        iv = int(value)
+    else:
+        return float(value)
+    if bytewise:
+        fmt = "<B3x" if spec.choices else "<i"
+        return struct.unpack("<f", struct.pack(fmt, iv))[0]
+    return float(iv)
+
+
+def decode(spec: ParamSpec, wire: float, bytewise: bool):
+    """The value a PARAM_SET means (raises ValueError for a non-number)."""
+    if spec.choices or spec.kind is int:
+        if bytewise:
+            raw = struct.pack("<f", wire)
+            return raw[0] if spec.choices else struct.unpack("<i", raw)[0]
+        if not math.isfinite(wire):
+            raise ValueError(f"parameter {spec.name!r}: {wire!r} is not finite")
+        return int(wire) if wire == int(wire) else wire
+    return float(wire)
+
+
+class ParamStore:
+    """The live Params plus the file that carries operator changes across restarts."""
+
+    def __init__(self, base: Params, path: str | Path | None,
+                 warn: Callable[[str], None] = lambda s: None) -> None:
+        self.base = base
+        self.path = Path(path) if path else None
+        self.saved: dict[str, object] = {}
+        self.params = base
+        if self.path and self.path.exists():
+            try:
+                data = json.loads(self.path.read_text())
+                if not isinstance(data, dict):
+                    raise ValueError("not a JSON object")
+            except (OSError, ValueError) as e:
+                warn(f"parameter file {self.path} ignored: {e}")
+                data = {}
+            for name, value in data.items():
+                try:
+                    self.params = self.params.replace(**{name: value})
+                    self.saved[name] = value
+                except (ValueError, TypeError) as e:
+                    warn(f"saved parameter {name} ignored: {e}")
+
+    def set(self, name: str, value) -> Params:
+        """Apply and persist one value; ValueError (with the reason) if refused."""
+        new = self.params.replace(**{name: value})
+        self.params = new
+        self.saved[name] = getattr(new, name)
+        self._write()
+        return new
+
+    def _write(self) -> None:
+        if not self.path:
+            return
+        tmp = self.path.with_suffix(self.path.suffix + ".tmp")
+        tmp.write_text(json.dumps(self.saved, indent=1, sort_keys=True))
+        os.replace(tmp, self.path)
+
+
+class ParamProtocol:
+    """Vehicle side of PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET.
+
+    ``send(msg)`` sends a pymavlink message; ``statustext(severity, text)`` reports;
+    ``on_change(params)`` is called with the new Params after an accepted set.
+    The list is streamed a few values per poll so a 300-parameter list does not block
+    the control loop.
+    """
+
+    def __init__(self, mav, store: ParamStore, *, bytewise: bool, send, statustext,
+                 on_change: Callable[[Params], None], per_poll: int = 40) -> None:
+        self.mav, self.store, self.bytewise = mav, store, bytewise
+        self.send, self.statustext, self.on_change = send, statustext, on_change
+        self.per_poll = per_poll
+        self._queue: list[int] = []
+
+    def _value_msg(self, k: int):
+        spec = EXPOSED[k]
+        v = getattr(self.store.params, spec.name)
+        return self.mav.param_value_encode(param_id_of(spec.name).encode(), encode(spec, v, self.bytewise),
+                                           mav_type(spec), len(EXPOSED), k)
+
+    def handle(self, m) -> bool:
+        t = m.get_type()
+        if t == "PARAM_REQUEST_LIST":
+            self._queue = list(range(len(EXPOSED)))
+            self.poll()
+        elif t == "PARAM_REQUEST_READ":
+            k = None
+            if m.param_index >= 0:
+                if m.param_index < len(EXPOSED):
+                    k = m.param_index
+            else:
+                name = name_of(_pid(m.param_id))
+                k = _INDEX.get(name) if name else None
+            if k is None:
+                self.statustext(4, f"param read: no parameter {_pid(m.param_id)!r} / index {m.param_index}")
+            else:
+                self.send(self._value_msg(k))
+        elif t == "PARAM_SET":
+            pid = _pid(m.param_id)
+            name = name_of(pid)
+            if name is None:
+                self.statustext(4, f"param set refused: no parameter {pid!r}")
+                return True
+            k = _INDEX[name]
+            spec = EXPOSED[k]
+            why = None
+            try:
+                value = decode(spec, float(m.param_value), self.bytewise)
+                if spec.choices and isinstance(value, float):
+                    raise ValueError(f"parameter {name!r}: {value!r} is not a choice index")
+                if isinstance(value, float) and math.isfinite(value):
+                    value = float(f"{value:.7g}")  # what the float32 on the wire meant
+                new = self.store.set(name, value)
+            except (ValueError, TypeError, OverflowError) as e:
+                why = f"param set refused: {e}"
+            self.send(self._value_msg(k))
+            if why:
+                self.statustext(4, why)
+            else:
+                self.on_change(new)
+        else:
+            return False
+        return True
+
+    def poll(self) -> None:
+        for _ in range(min(self.per_poll, len(self._queue))):
+            self.send(self._value_msg(self._queue.pop(0)))
+
+
+def _pid(raw) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("utf-8", "replace")
+    return raw.split("\x00", 1)[0]
+

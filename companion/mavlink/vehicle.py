@@ -1,0 +1,258 @@
+"""The MAVLink 2 vehicle endpoint on pymavlink: identity, heartbeat, dispatch.
+
+Identity (field notes section 1): sysid mav_sysid, compid 1 (MAV_COMP_ID_AUTOPILOT1),
+MAV_TYPE_GROUND_ROVER, autopilot ARDUPILOTMEGA or PX4 as param mav_autopilot says (the
+heartbeat's custom_mode, the integer parameter encoding and the home-item convention
+follow it; both mode encodings are accepted either way). HEARTBEAT at 1 Hz and at once
+after every arm or mode change. AUTOPILOT_VERSION announces MAVLINK2, MISSION_INT,
+COMMAND_INT and the parameter encoding in use: nothing else (no FTP, fence, rally, float
+missions, offboard).
+
+The endpoint never blocks: ``poll(now)`` reads what has arrived and sends what is due.
+Everything from the link is untrusted: a message that fails to parse is dropped by
+pymavlink (counted in ``stats['bad']``), and an exception in a handler is caught,
+reported with a STATUSTEXT and counted, never raised into the control loop.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Callable, Protocol
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+from companion.mavlink import modes  # noqa: E402
+from companion.mavlink.commands import Commands  # noqa: E402
+from companion.mavlink.mission_protocol import MissionProtocol  # noqa: E402
+from companion.mavlink.params_protocol import ParamProtocol, ParamStore  # noqa: E402
+from companion.mavlink.telemetry import Telemetry, VehicleSnapshot  # noqa: E402
+from companion.params import Params  # noqa: E402
+from mission.items import MissionItem, WallMap  # noqa: E402
+
+COMPID = 1
+MAV_TYPE_GROUND_ROVER, MAV_TYPE_GCS = 10, 6
+MAV_AUTOPILOT_ARDUPILOTMEGA, MAV_AUTOPILOT_PX4, MAV_AUTOPILOT_INVALID = 3, 12, 8
+MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL = 3, 4, 5
+FTP_OPCODE_NAK, FTP_ERR_UNKNOWN_COMMAND = 129, 9
+CAP = mavlink
+
+
+class VehicleCore(Protocol):
+    """What the endpoint asks of the companion (companion/app.py implements it).
+
+    The methods return None when done, or the reason for refusing.
+    """
+    armed: bool
+    mode: modes.Mode
+    failsafe_active: bool
+
+    def arm(self, on: bool, force: bool) -> str | None: ...
+    def set_mode(self, mode: modes.Mode) -> str | None: ...
+    def mission_start(self, first: int | None) -> str | None: ...
+    def set_current(self, seq: int) -> str | None: ...
+    def mission_stored(self, items: list[MissionItem]) -> None: ...
+    def upload_refusal(self) -> str | None: ...
+    def params_changed(self, params: Params) -> None: ...
+    def snapshot(self) -> VehicleSnapshot: ...
+
+
+class MavlinkVehicle:
+    def __init__(self, core: VehicleCore, store: ParamStore, url: str, *,
+                 clock: Callable[[], float] = time.monotonic,
+                 log: Callable[[str, str], None] = lambda sev, text: None) -> None:
+        self.core, self.store, self.clock, self.log = core, store, clock, log
+        p = store.params
+        self.sysid = p.mav_sysid
+        self.identity = p.mav_autopilot
+        self.conn = mavutil.mavlink_connection(url, source_system=self.sysid,
+                                               source_component=COMPID, dialect="common")
+        self.mav = self.conn.mav
+        self.mav.robust_parsing = True
+        self.wall = WallMap.from_params(p)
+        self.stats = {"rx": 0, "bad": 0, "handler_errors": 0, "ignored": 0, "tx": 0}
+        self.gcs_last_heartbeat: float | None = None
+        self._next_hb = 0.0
+        self._statustext_id = 0
+        self.params_proto = ParamProtocol(self.mav, store, bytewise=self.bytewise, send=self.send,
+                                          statustext=self.statustext, on_change=self._params_changed)
+        self.mission = MissionProtocol(
+            self.mav, params=lambda: self.store.params, clock=clock, send=self.send,
+            statustext=self.statustext, home_item=lambda: self.home_item,
+            upload_refusal=core.upload_refusal, on_stored=core.mission_stored,
+            on_set_current=core.set_current)
+        self.commands = Commands(self)
+        self.telemetry = Telemetry(self)
+
+    # --- identity -------------------------------------------------------------------------
+    @property
+    def params(self) -> Params:
+        return self.store.params
+
+    @property
+    def bytewise(self) -> bool:
+        return self.identity == "px4"
+
+    @property
+    def home_item(self) -> bool:
+        """ArduPilot convention: mission item 0 is home and is not driven."""
+        return self.identity == "ardupilot"
+
+    @property
+    def autopilot(self) -> int:
+        return MAV_AUTOPILOT_PX4 if self.identity == "px4" else MAV_AUTOPILOT_ARDUPILOTMEGA
+
+    def capabilities(self) -> int:
+        c = (CAP.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | CAP.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+             | CAP.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
+        c |= (CAP.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE if self.bytewise
+              else CAP.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
+        return c
+
+    # --- sending --------------------------------------------------------------------------
+    def send(self, msg) -> None:
+        try:
+            self.mav.send(msg)
+            self.stats["tx"] += 1
+        except OSError:
+            pass  # no route yet (udpin before the GCS spoke) or a transient send error
+
+    def statustext(self, severity: int, text: str) -> None:
+        """STATUSTEXT, in 50-byte chunks (MAVLink 2 id/chunk_seq) when longer."""
+        self.log({0: "error", 1: "error", 2: "error", 3: "error", 4: "warning"}.get(severity, "info"), text)
+        raw = text.encode("utf-8", "replace")
+        chunks = [raw[i:i + 50] for i in range(0, len(raw), 50)] or [b""]
+        if len(chunks) == 1:
+            self.send(self.mav.statustext_encode(severity, chunks[0]))
+            return
+        self._statustext_id = self._statustext_id % 65535 + 1
+        if len(chunks[-1]) == 50:
+            chunks.append(b"")
+        for k, ch in enumerate(chunks):
+            self.send(self.mav.statustext_encode(severity, ch, self._statustext_id, k))
+
+    def heartbeat(self) -> None:
+        c = self.core
+        state = MAV_STATE_CRITICAL if c.failsafe_active else (MAV_STATE_ACTIVE if c.armed else MAV_STATE_STANDBY)
+        self.send(self.mav.heartbeat_encode(MAV_TYPE_GROUND_ROVER, self.autopilot,
+                                            modes.base_mode(c.mode, c.armed),
+                                            c.mode.custom_mode(self.identity), state))
+        self._next_hb = self.clock() + 1.0
+
+    def send_autopilot_version(self) -> None:
+        self.send(self.mav.autopilot_version_encode(
+            self.capabilities(), (0 << 24) | (1 << 16) | (0 << 8) | 255, 0, 0, 0,
+            b"wallclb\0", [0] * 8, [0] * 8, 0, 0, 0x57434C42 + self.sysid))
+
+    def send_home(self) -> None:
+        lat, lon = self.wall.wall_to_latlon(0.0, 0.0)
+        self.send(self.mav.home_position_encode(int(round(lat * 1e7)), int(round(lon * 1e7)), 0,
+                                                0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0))
+
+    # --- receiving ------------------------------------------------------------------------
+    def _datagram_msgs(self) -> list | None:
+        """Messages of one UDP datagram (None when nothing is waiting).
+
+        Each datagram is parsed on its own: a frame truncated at its end is dropped instead
+        of swallowing the start of the next datagram.
+        """
+        data = self.conn.recv()
+        if not data:
+            return None
+        out = []
+        mav = self.mav
+        try:
+            mav.buf.extend(data)
+            while True:
+                m = mav.parse_char(b"")
+                if m is None:
+                    break
+                out.append(m)
+        except Exception:
+            self.stats["bad"] += 1
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = 8  # HEADER_LEN_V1 + 2: start looking for a new frame
+        return out
+
+    def poll(self, now: float | None = None, max_datagrams: int = 200) -> None:
+        now = self.clock() if now is None else now
+        for _ in range(max_datagrams):
+            try:
+                msgs = self._datagram_msgs()
+            except OSError:
+                break
+            if msgs is None:
+                break
+            for m in msgs:
+                self.stats["rx"] += 1
+                try:
+                    self._dispatch(m, now)
+                except Exception as e:
+                    self.stats["handler_errors"] += 1
+                    self.statustext(3, f"internal error on {m.get_type()}: {type(e).__name__}: {e}")
+        self.params_proto.poll()
+        self.mission.poll()
+        if now >= self._next_hb:
+            self.heartbeat()
+        self.telemetry.poll(now)
+
+    def _for_us(self, m) -> bool:
+        ts = getattr(m, "target_system", 0)
+        tc = getattr(m, "target_component", 0)
+        return ts in (0, self.sysid) and tc in (0, COMPID)
+
+    def _dispatch(self, m, now: float) -> None:
+        t = m.get_type()
+        if t == "BAD_DATA":
+            self.stats["bad"] += 1
+            return
+        if m.get_srcSystem() == self.sysid and m.get_srcComponent() == COMPID:
+            return  # our own echo
+        if t == "HEARTBEAT":
+            if m.type == MAV_TYPE_GCS:
+                self.gcs_last_heartbeat = now
+            return
+        if not self._for_us(m):
+            self.stats["ignored"] += 1
+            return
+        if t in ("COMMAND_LONG", "COMMAND_INT"):
+            self.commands.handle(m)
+        elif t == "SET_MODE":
+            mode = modes.decode(m.custom_mode, 0, m.base_mode)
+            why = self.core.set_mode(mode) if mode else f"SET_MODE custom_mode {m.custom_mode} unknown"
+            if why:
+                self.statustext(4, why)
+        elif t == "FILE_TRANSFER_PROTOCOL":
+            self._ftp_nak(m)
+        elif self.params_proto.handle(m) or self.mission.handle(m):
+            pass
+        else:
+            self.stats["ignored"] += 1
+
+    def _ftp_nak(self, m) -> None:
+        """MAVFTP is not supported: NAK every request (MAVProxy then falls back at once)."""
+        pl = bytes(m.payload)
+        if len(pl) < 12:
+            return
+        seq = int.from_bytes(pl[0:2], "little")
+        session, opcode = pl[2], pl[3]
+        out = bytearray(251)
+        out[0:2] = ((seq + 1) & 0xFFFF).to_bytes(2, "little")
+        out[2], out[3], out[4], out[5] = session, FTP_OPCODE_NAK, 1, opcode
+        out[12] = FTP_ERR_UNKNOWN_COMMAND
+        self.send(self.mav.file_transfer_protocol_encode(0, m.get_srcSystem(), m.get_srcComponent(), out))
+
+    # --- events from the companion ---------------------------------------------------------
+    def _params_changed(self, params: Params) -> None:
+        self.wall = WallMap.from_params(params)
+        self.telemetry.apply_params(params)
+        self.core.params_changed(params)
+
+    def close(self) -> None:
+        try:
+            self.conn.close()
+        except Exception:
+            pass

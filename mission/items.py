@@ -1,0 +1,329 @@
+"""Mission items (MAVLink MISSION_ITEM_INT semantics) on the wall, and the reference they become.
+
+Positions
+- Global frames (0 GLOBAL, 3 GLOBAL_RELATIVE_ALT, 5 GLOBAL_INT, 6 GLOBAL_RELATIVE_ALT_INT,
+  10/11 terrain): x = lat x 1e7, y = lon x 1e7, mapped onto the wall around a declared
+  origin (params origin_lat_deg, origin_lon_deg): east is wall X (right), north is wall Y
+  (up), equirectangular on the WGS-84 equatorial radius. Altitude (z) is ignored. This is
+  the frame QGroundControl plans in, and it avoids the local-frame scaling ambiguity.
+- Local frames: 1 LOCAL_NED (x north = wall Y, y east = wall X) and 4 LOCAL_ENU (x = wall X,
+  y = wall Y). x, y are metres x 1e4 (the MAVLink spec; mav_local_scale='spec') or x 1e7
+  (what MAVProxy and QGC send; mav_local_scale='e7').
+- Frame 2 (MISSION) for items without a position.
+
+Commands: NAV_WAYPOINT (16, p1 = hold time s), NAV_LOITER_TURNS (18, p1 turns, p3 radius m,
+> 0 clockwise as the spec says), NAV_LOITER_TIME (19, p1 s, p3 radius), NAV_DELAY (93, p1 s),
+CONDITION_DELAY (112, p1 s), DO_CHANGE_SPEED (178, p2 m/s, -1 or NaN = unchanged). Any other
+command is refused (MAV_MISSION_UNSUPPORTED) with its number in the reason.
+
+With the ArduPilot identity item 0 is the home position (MAVProxy, MAVSDK and QGC all send
+one then) and is not driven; with the PX4 identity every item is driven.
+
+A mission becomes reference segments (mission/reference.py): each waypoint leg is a pivot
+at the corner (skipped below mis_corner_deg) then a straight line; a circle is approached
+on the line to its nearest point, pivoted onto the tangent and driven as an arc.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+from companion.params import Params
+from mission.reference import Arc, Hold, Line, Pivot, Pose, ReferenceTrajectory, Segment, _Piece
+
+# MAV_CMD
+NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME = 16, 17, 18, 19
+NAV_RETURN_TO_LAUNCH, NAV_DELAY, CONDITION_DELAY, DO_CHANGE_SPEED = 20, 93, 112, 178
+# MAV_FRAME
+FRAME_GLOBAL, FRAME_LOCAL_NED, FRAME_MISSION, FRAME_GLOBAL_REL = 0, 1, 2, 3
+FRAME_LOCAL_ENU, FRAME_GLOBAL_INT, FRAME_GLOBAL_REL_INT = 4, 5, 6
+GLOBAL_FRAMES = {0, 3, 5, 6, 10, 11}
+LOCAL_FRAMES = {FRAME_LOCAL_NED, FRAME_LOCAL_ENU}
+# MAV_MISSION_RESULT
+MISSION_ACCEPTED, MISSION_ERROR, MISSION_UNSUPPORTED_FRAME, MISSION_UNSUPPORTED = 0, 1, 2, 3
+MISSION_NO_SPACE, MISSION_INVALID = 4, 5
+MISSION_INVALID_PARAM1, MISSION_INVALID_PARAM2, MISSION_INVALID_PARAM3 = 6, 7, 8
+MISSION_INVALID_PARAM5_X, MISSION_INVALID_PARAM6_Y, MISSION_INVALID_SEQUENCE = 10, 11, 13
+MISSION_DENIED, MISSION_OPERATION_CANCELLED = 14, 15
+
+NAMES = {16: "NAV_WAYPOINT", 17: "NAV_LOITER_UNLIM", 18: "NAV_LOITER_TURNS", 19: "NAV_LOITER_TIME",
+         20: "NAV_RETURN_TO_LAUNCH", 21: "NAV_LAND", 22: "NAV_TAKEOFF", 93: "NAV_DELAY",
+         112: "CONDITION_DELAY", 177: "DO_JUMP", 178: "DO_CHANGE_SPEED"}
+POSITIONAL = {NAV_WAYPOINT, NAV_LOITER_TURNS, NAV_LOITER_TIME}
+SUPPORTED = POSITIONAL | {NAV_DELAY, CONDITION_DELAY, DO_CHANGE_SPEED}
+EARTH_R_M = 6378137.0
+MIN_RADIUS_M = 0.05
+
+
+class MissionError(ValueError):
+    """An item (or the mission) refused: ``code`` is the MAV_MISSION_RESULT to answer."""
+
+    def __init__(self, code: int, reason: str, seq: int | None = None):
+        super().__init__(f"item {seq}: {reason}" if seq is not None else reason)
+        self.code, self.reason, self.seq = code, reason, seq
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One item as MISSION_ITEM_INT carries it (x, y integers; see the module doc)."""
+    seq: int
+    frame: int
+    command: int
+    param1: float = 0.0
+    param2: float = 0.0
+    param3: float = 0.0
+    param4: float = 0.0
+    x: int = 0
+    y: int = 0
+    z: float = 0.0
+    current: int = 0
+    autocontinue: int = 1
+    mission_type: int = 0
+
+    @classmethod
+    def from_msg(cls, m) -> "MissionItem":
+        """From a pymavlink MISSION_ITEM_INT (or legacy float MISSION_ITEM, converted)."""
+        x, y = m.x, m.y
+        if m.get_type() == "MISSION_ITEM":
+            x, y = _legacy_xy(m.frame, m.x, m.y)
+        return cls(int(m.seq), int(m.frame), int(m.command), float(m.param1), float(m.param2),
+                   float(m.param3), float(m.param4), int(x), int(y), float(m.z), int(m.current),
+                   int(m.autocontinue), int(getattr(m, "mission_type", 0)))
+
+    def name(self) -> str:
+        return NAMES.get(self.command, f"command {self.command}")
+
+
+def _legacy_xy(frame: int, x: float, y: float) -> tuple[int, int]:
+    """Float MISSION_ITEM x, y (degrees or metres) as MISSION_ITEM_INT integers (spec scaling)."""
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise MissionError(MISSION_INVALID_PARAM5_X, "x/y is not a finite number")
+    k = 1e7 if frame in GLOBAL_FRAMES else 1e4
+    if abs(x * k) > 2**31 - 1 or abs(y * k) > 2**31 - 1:
+        raise MissionError(MISSION_INVALID_PARAM5_X, "x/y out of range")
+    return round(x * k), round(y * k)
+
+
+@dataclass(frozen=True)
+class WallMap:
+    """Maps item positions onto the wall frame and back (lat/lon around the origin)."""
+    lat0_deg: float
+    lon0_deg: float
+    local_scale: float  # integer units per metre in local frames
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+    margin: float
+
+    @classmethod
+    def from_params(cls, p: Params) -> "WallMap":
+        return cls(p.origin_lat_deg, p.origin_lon_deg, 1e4 if p.mav_local_scale == "spec" else 1e7,
+                   p.wall_x_min_m, p.wall_x_max_m, p.wall_y_min_m, p.wall_y_max_m, p.wall_margin_m)
+
+    def latlon_to_wall(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        k = math.pi / 180.0 * EARTH_R_M
+        return ((lon_deg - self.lon0_deg) * k * math.cos(math.radians(self.lat0_deg)),
+                (lat_deg - self.lat0_deg) * k)
+
+    def wall_to_latlon(self, x_m: float, y_m: float) -> tuple[float, float]:
+        k = math.pi / 180.0 * EARTH_R_M
+        return (self.lat0_deg + y_m / k,
+                self.lon0_deg + x_m / (k * math.cos(math.radians(self.lat0_deg))))
+
+    def position(self, it: MissionItem) -> tuple[float, float]:
+        """Wall (X, Y) in metres of a positional item, or MissionError."""
+        if it.frame in GLOBAL_FRAMES:
+            lat, lon = it.x / 1e7, it.y / 1e7
+            if not (-90.0 <= lat <= 90.0):
+                raise MissionError(MISSION_INVALID_PARAM5_X, f"latitude {lat} out of range", it.seq)
+            if not (-180.0 <= lon <= 180.0):
+                raise MissionError(MISSION_INVALID_PARAM6_Y, f"longitude {lon} out of range", it.seq)
+            return self.latlon_to_wall(lat, lon)
+        if it.frame == FRAME_LOCAL_ENU:
+            return it.x / self.local_scale, it.y / self.local_scale
+        if it.frame == FRAME_LOCAL_NED:
+            return it.y / self.local_scale, it.x / self.local_scale
+        raise MissionError(MISSION_UNSUPPORTED_FRAME,
+                           f"{it.name()} in frame {it.frame}: use a global (lat/lon) or local "
+                           f"(1 NED, 4 ENU) frame", it.seq)
+
+    def check_inside(self, x: float, y: float, r: float, seq: int) -> None:
+        m = self.margin + r
+        if not (self.x_min + m <= x <= self.x_max - m):
+            raise MissionError(MISSION_INVALID_PARAM5_X,
+                               f"X = {x:.2f} m (reach {r:.2f} m) is outside the wall "
+                               f"[{self.x_min + self.margin:.2f}, {self.x_max - self.margin:.2f}] m", seq)
+        if not (self.y_min + m <= y <= self.y_max - m):
+            raise MissionError(MISSION_INVALID_PARAM6_Y,
+                               f"Y = {y:.2f} m (reach {r:.2f} m) is outside the wall "
+                               f"[{self.y_min + self.margin:.2f}, {self.y_max - self.margin:.2f}] m", seq)
+
+
+def _f(v: float, default: float = 0.0) -> float:
+    return default if math.isnan(v) else v
+
+
+def check_item(it: MissionItem, wall: WallMap, p: Params) -> None:
+    """Refuse an item that cannot be driven on this wall (MissionError with the reason)."""
+    seq = it.seq
+    for k in ("param1", "param2", "param3", "param4", "z"):
+        v = getattr(it, k)
+        if math.isinf(v):
+            raise MissionError(MISSION_INVALID, f"{it.name()}: {k} is infinite", seq)
+    if it.command not in SUPPORTED:
+        raise MissionError(MISSION_UNSUPPORTED, f"{it.name()} is not supported by this vehicle", seq)
+    if it.command in POSITIONAL:
+        x, y = wall.position(it)
+        r = 0.0
+        if it.command in (NAV_LOITER_TURNS, NAV_LOITER_TIME):
+            r = abs(it.param3)
+            if math.isnan(it.param3) or r < MIN_RADIUS_M:
+                raise MissionError(MISSION_INVALID_PARAM3, f"{it.name()}: radius {it.param3} m "
+                                   f"(at least {MIN_RADIUS_M} m)", seq)
+            if not (_f(it.param1) > 0.0):
+                raise MissionError(MISSION_INVALID_PARAM1,
+                                   f"{it.name()}: param1 {it.param1} must be > 0", seq)
+        elif not (_f(it.param1) >= 0.0):
+            raise MissionError(MISSION_INVALID_PARAM1, f"hold time {it.param1} s must be >= 0", seq)
+        wall.check_inside(x, y, r, seq)
+    elif it.command in (NAV_DELAY, CONDITION_DELAY):
+        if not (_f(it.param1, -1.0) >= 0.0):
+            raise MissionError(MISSION_INVALID_PARAM1, f"{it.name()}: delay {it.param1} s must be >= 0", seq)
+    elif it.command == DO_CHANGE_SPEED:
+        v = it.param2
+        if not (math.isnan(v) or v == -1.0 or 0.0 < v <= p.v_max_mps):
+            raise MissionError(MISSION_INVALID_PARAM2,
+                               f"speed {v} m/s outside (0, {p.v_max_mps}] (v_max_mps)", seq)
+
+
+def check_mission(items: list[MissionItem], p: Params, home_item: bool) -> None:
+    wall = WallMap.from_params(p)
+    for k, it in enumerate(items):
+        if it.seq != k:
+            raise MissionError(MISSION_INVALID_SEQUENCE, f"seq {it.seq} at position {k}", k)
+        if home_item and k == 0:
+            continue
+        check_item(it, wall, p)
+
+
+@dataclass
+class MissionPlan:
+    """The reference a mission becomes, and when the reference passes each item."""
+    trajectory: ReferenceTrajectory
+    item_end_s: dict[int, float] = field(default_factory=dict)  # item seq -> reference time it is done
+    first: int = 0
+    last: int = 0
+
+
+def _wrap_deg(a: float) -> float:
+    return (a + 180.0) % 360.0 - 180.0
+
+
+def build_plan(items: list[MissionItem], start: Pose, p: Params, *, home_item: bool,
+               first: int | None = None, t_start_s: float = 0.0) -> MissionPlan:
+    """Segments from the robot's pose ``start`` through items[first:], placed at t_start_s."""
+    wall = WallMap.from_params(p)
+    lo = (1 if home_item else 0)
+    first = lo if first is None else max(first, lo)
+    if first >= len(items):
+        raise MissionError(MISSION_INVALID, "no item to drive")
+    speed = p.mis_speed_mps
+    pivot_rate = p.mis_pivot_dps
+    pose = start
+    segs: list[Segment] = []
+    owners: list[int] = []
+    marks: list[tuple[int, int]] = []  # (item seq, number of segments before its end)
+
+    def add(seg: Segment, seq: int) -> None:
+        nonlocal pose
+        segs.append(seg)
+        owners.append(seq)
+        pose = _Piece(0.0, pose, seg).end()
+
+    def turn_to(h_deg: float, seq: int) -> None:
+        d = _wrap_deg(h_deg - math.degrees(pose.psi_rad))
+        if abs(d) >= max(p.mis_corner_deg, 1e-6):
+            add(Pivot(d, pivot_rate), seq)
+
+    def goto(x: float, y: float, seq: int) -> None:
+        dx, dy = x - pose.x_m, y - pose.y_m
+        dist = math.hypot(dx, dy)
+        if dist < 1e-3:
+            return
+        h = math.degrees(math.atan2(dy, dx))
+        turn_to(h, seq)
+        add(Line(dist, speed, heading_deg=h), seq)
+
+    for it in items[first:]:
+        check_item(it, wall, p)
+        c = it.command
+        if c == NAV_WAYPOINT:
+            x, y = wall.position(it)
+            goto(x, y, it.seq)
+            if _f(it.param1) > 0.0:
+                add(Hold(it.param1), it.seq)
+        elif c in (NAV_LOITER_TURNS, NAV_LOITER_TIME):
+            cx, cy = wall.position(it)
+            r = abs(it.param3)
+            cw = it.param3 > 0.0
+            dx, dy = pose.x_m - cx, pose.y_m - cy
+            d = math.hypot(dx, dy)
+            ux, uy = (dx / d, dy / d) if d > 1e-6 else (1.0, 0.0)
+            goto(cx + r * ux, cy + r * uy, it.seq)
+            th = math.degrees(math.atan2(uy, ux))
+            turn_to(th - 90.0 if cw else th + 90.0, it.seq)
+            if c == NAV_LOITER_TURNS:
+                sweep = 360.0 * it.param1
+            else:
+                sweep = math.degrees(it.param1 * speed / r)
+            add(Arc(r, -sweep if cw else sweep, speed), it.seq)
+        elif c in (NAV_DELAY, CONDITION_DELAY):
+            if it.param1 > 0.0:
+                add(Hold(it.param1), it.seq)
+        elif c == DO_CHANGE_SPEED:
+            if not math.isnan(it.param2) and it.param2 > 0.0:
+                speed = it.param2
+        marks.append((it.seq, len(segs)))
+    if not segs:
+        add(Hold(0.1), items[-1].seq)
+    traj = ReferenceTrajectory(start, segs, t_start_s)
+    ends = [pc.t0 + pc.duration for pc in traj.pieces]
+    item_end = {}
+    for seq, n in marks:
+        item_end[seq] = ends[n - 1] if n > 0 else t_start_s
+    return MissionPlan(traj, item_end, first, items[-1].seq)
+
+
+# --- convenience constructors (tests, plan files) -------------------------------------------
+def waypoint_latlon(seq: int, lat_deg: float, lon_deg: float, hold_s: float = 0.0,
+                    frame: int = FRAME_GLOBAL_REL_INT) -> MissionItem:
+    return MissionItem(seq, frame, NAV_WAYPOINT, hold_s, 0.0, 0.0, float("nan"),
+                       round(lat_deg * 1e7), round(lon_deg * 1e7), 0.0)
+
+
+def waypoint_wall(seq: int, x_m: float, y_m: float, p: Params, hold_s: float = 0.0) -> MissionItem:
+    """A waypoint at wall (X, Y), carried as lat/lon around the origin."""
+    lat, lon = WallMap.from_params(p).wall_to_latlon(x_m, y_m)
+    return waypoint_latlon(seq, lat, lon, hold_s)
+
+
+def circle_wall(seq: int, cx_m: float, cy_m: float, radius_m: float, p: Params, turns: float = 1.0,
+                ccw: bool = True) -> MissionItem:
+    lat, lon = WallMap.from_params(p).wall_to_latlon(cx_m, cy_m)
+    return MissionItem(seq, FRAME_GLOBAL_REL_INT, NAV_LOITER_TURNS, turns, 0.0,
+                       -radius_m if ccw else radius_m, 0.0, round(lat * 1e7), round(lon * 1e7), 0.0)
+
+
+def change_speed(seq: int, speed_mps: float) -> MissionItem:
+    return MissionItem(seq, FRAME_MISSION, DO_CHANGE_SPEED, 1.0, speed_mps, -1.0, 0.0, 0, 0, float("nan"))
+
+
+def home_item(p: Params) -> MissionItem:
+    lat, lon = WallMap.from_params(p).wall_to_latlon(0.0, 0.0)
+    return MissionItem(0, FRAME_GLOBAL, NAV_WAYPOINT, 0, 0, 0, 0, round(lat * 1e7), round(lon * 1e7), 0.0)
+
+
+def renumber(items: list[MissionItem]) -> list[MissionItem]:
+    return [replace(it, seq=k) for k, it in enumerate(items)]
