@@ -367,11 +367,20 @@ ESTIMATOR_SPECS: tuple[ParamSpec, ...] = (
        "vibration; the IMU yaw's slow error), so P does not shrink below them: it keeps "
        "the heading sigma near 0.17 deg on a vertical wall. Chosen by the NEES test at the "
        "full sensor models (pose NEES mean 3.1-3.8 over 8 runs; 0.015 gave 4.0-5.1)."),
-    _p("ekf_vy_sigma_mps", 0.01, "m/s", 1e-5, 10.0, "estimator",
-       "Stationary sigma of the lateral speed state (Gauss-Markov): vy = s0 psi_dot, 0.014 m/s "
-       "for s0 = -0.07 m on the 0.375 m circle. Chosen by measurement: position RMSE on that "
-       "skidding circle 0.5-0.6 cm (0.02: 0.7-0.9 cm; no vy state: 5.6 cm)."),
-    _p("ekf_vy_tau_s", 10.0, "s", 0.01, 1e4, "estimator", "Correlation time of the lateral speed state. Chosen (as above)."),
+    _p("ekf_vy_sigma_mps", 0.0015, "m/s", 1e-5, 10.0, "estimator",
+       "Lateral speed state (Gauss-Markov, on top of the sideslip model): its floor sigma. "
+       "The model's residual against sitl/plant.py on the line (psi_dot ~ 0): 0.8-1.4 mm/s."),
+    _p("ekf_vy_s0_sigma_m", 0.025, "m", 0.0, 1.0, "estimator",
+       "Error of the sideslip model's s0 (centre-of-rotation shift): adds (this x psi_dot)^2 "
+       "to the vy state's variance. On the 0.375 m circle (psi_dot 0.2-0.3 rad/s) the "
+       "residual is 5-8 mm/s, i.e. 2-3 cm of s0."),
+    _p("ekf_vy_tau_s", 4.0, "s", 0.01, 1e4, "estimator",
+       "Correlation time of the lateral speed state (the sideslip model's residual against the "
+       "plant in closed loop: 0.4-4 s)."),
+    _p("ekf_vy_model_gain", 0.88, "-", 0.0, 2.0, "estimator",
+       "Gain on the sideslip model vy = s0 psi_dot (estimator/ekf.py SideslipModel, the "
+       "friction balance of companion/model.py s0_balance); 0 = no model (vy is the state "
+       "alone). 0.88: least squares against sitl/plant.py in closed loop (circle and line)."),
     _p("ekf_q_pos_mps", 0.001, "m/s/sqrt(Hz)", 0.0, 10.0, "estimator",
        "Process noise on X, Y: what the model still leaves out (tag vibration, wall "
        "unevenness). Chosen."),
@@ -393,7 +402,14 @@ ESTIMATOR_SPECS: tuple[ParamSpec, ...] = (
        "No UWB fused for this long: health DEGRADED ('not aiding after about 1 s', PX4/AP)."),
     _p("ekf_imu_timeout_s", 0.2, "s", 0.01, 100.0, "estimator", "No IMU sample for this long: DEGRADED."),
     _p("ekf_enc_timeout_s", 0.2, "s", 0.01, 100.0, "estimator", "No encoder sample for this long: DEGRADED."),
-    _p("ekf_yaw_sigma_rad", _D(2.0), "rad", 1e-4, 3.2, "estimator", "IMU yaw noise assumed by the filter: the 2 deg accuracy."),
+    _p("ekf_yaw_sigma_rad", _D(0.3), "rad", 1e-4, 3.2, "estimator",
+       "White noise of the IMU yaw assumed by the filter (0.2 deg white in the sensor model, "
+       "plus quantisation and margin); its slow error is the yaw bias state."),
+    _p("ekf_yaw_bias_sigma_rad", _D(1.5), "rad", 1e-5, 3.2, "estimator",
+       "IMU yaw slow error, a Gauss-Markov state (with the white part: the INS's 2 deg). "
+       "Fusing the yaw as white 2 deg noise at 100 Hz averaged its slow error away on paper "
+       "and let it pull the heading wherever gravity was weighted down (manoeuvres)."),
+    _p("ekf_yaw_bias_tau_s", 60.0, "s", 0.1, 1e6, "estimator", "Correlation time of the IMU yaw slow error."),
     _p("ekf_yaw_gate_chi2", 16.0, "-", 0.1, 1000.0, "estimator", "Gate on the yaw innovation (chi-square 1 dof, 4 sigma)."),
     _p("ekf_gyro_sigma_rps", 0.003, "rad/s", 1e-6, 10.0, "estimator", "Gyro noise per sample assumed by the filter."),
     _p("ekf_acc_sigma_mps2", 0.03, "m/s^2", 1e-4, 10.0, "estimator",
@@ -405,6 +421,14 @@ ESTIMATOR_SPECS: tuple[ParamSpec, ...] = (
     _p("ekf_acc_mag_tol", 0.2, "-", 0.0, 10.0, "estimator",
        "Heading from gravity is skipped when the in-plane specific force (centripetal part removed) "
        "differs from g cos gamma by more than this fraction (bumps, hard braking)."),
+    _p("ekf_acc_dist_gain", 0.65, "-", 0.0, 100.0, "estimator",
+       "Heading from gravity: noise added for unmodelled acceleration, gain x the running mean "
+       "of (|f| - g cos gamma)^2 (the part along gravity, seen in the magnitude, stands for the "
+       "part across it). Measured against sitl/plant.py in closed loop: the across part is "
+       "0.12-0.31 of the along part in power and correlated over tens of ms (x 2.3-5 on the "
+       "equivalent white noise): 0.6-0.7 on the line and the circle."),
+    _p("ekf_acc_dist_tau_s", 0.3, "s", 0.01, 100.0, "estimator",
+       "Time constant of that running mean."),
     _p("ekf_acc_gate_chi2", 16.0, "-", 0.1, 1000.0, "estimator", "Gate on the gravity-heading innovation (4 sigma)."),
     _p("ekf_enc_scale", 1.0, "-", 0.5, 1.5, "estimator",
        "Fixed ratio ground speed / track speed r(w1+w2)/2, i.e. 1 - slip. Fixed, not a state: "
@@ -415,6 +439,17 @@ ESTIMATOR_SPECS: tuple[ParamSpec, ...] = (
     _p("ekf_enc_slip_frac", 0.05, "-", 0.0, 1.0, "estimator",
        "Relative slip uncertainty added to the encoder noise: sigma^2 += (frac v)^2. Wong's law "
        "gives up to ~7% slip heading up at the set-point pressure."),
+    _p("ekf_slip_mean", 0.02, "-", -0.5, 0.5, "estimator",
+       "Track slip prior, constant part: the encoders read (1 + i) times the ground speed, "
+       "i(psi) = ekf_slip_mean + ekf_slip_sin cos(gamma) sin(psi) + a state (ekf_slip_sigma). "
+       "Wong's law: slip grows with the traction the tracks deliver (seal drag and rolling "
+       "resistance here, gravity in the sin term)."),
+    _p("ekf_slip_sin", 0.06, "-", -0.5, 0.5, "estimator",
+       "Track slip prior, the part from gravity along the track (heading up +, down -)."),
+    _p("ekf_slip_sigma", 0.04, "-", 1e-5, 1.0, "estimator",
+       "Stationary sigma of the slip state (Gauss-Markov): what the prior misses (turning, "
+       "accelerating, pressure)."),
+    _p("ekf_slip_tau_s", 5.0, "s", 0.01, 1e4, "estimator", "Correlation time of the slip state."),
     _p("ekf_init_pos_sigma_m", 0.1, "m", 1e-4, 100.0, "estimator", "Initial position sigma per axis."),
     _p("ekf_init_psi_sigma_rad", _D(5.0), "rad", 1e-4, 4.0, "estimator", "Initial heading sigma."),
     _p("ekf_init_v_sigma_mps", 0.05, "m/s", 1e-5, 10.0, "estimator", "Initial forward speed sigma."),

@@ -73,8 +73,8 @@ from companion.messages import (EncoderMeasurement, Health, ImuMeasurement, Pres
                                 StateEstimate, UwbMeasurement)
 from estimator.params import resolve
 
-NX = 7
-IX, IY, IPSI, IV, IW, IB, IVY = range(NX)
+NX = 9
+IX, IY, IPSI, IV, IW, IB, IVY, IS, IYB = range(NX)
 _TWO_PI = 2.0 * math.pi
 
 
@@ -83,22 +83,80 @@ def wrap(a: float) -> float:
     return (a + math.pi) % _TWO_PI - math.pi
 
 
-def f_state(x: np.ndarray, dt: float, vy_tau_s: float = 10.0) -> np.ndarray:
-    """The process model x' = f(x, dt)."""
+class SideslipModel:
+    """Lateral speed of a skid turn from the track-wall friction balance (companion/model.py
+    s0_balance): the centre of rotation shifts by s0 until the tracks' lateral friction
+    holds the in-plane gravity's lateral part and the centripetal force,
+
+        s0 = -(G cos(gamma) cos(psi) + m v w) l tanh(w / s0_reg) / (2 mu_t F_N),  |s0| <= l/2
+        vy_model = gain * s0 * w,
+
+    F_N = dp A_p - G sin(gamma) from the gauge (off, vy_model = 0, until a pressure sample
+    arrives). Against sitl/plant.py in closed loop it explains 85-99% of the variance of vy
+    (gain 0.88 by least squares); the filter's vy state is the rest (Gauss-Markov)."""
+
+    def __init__(self, p: Any, gain: float) -> None:
+        self.gain = gain
+        self.gcg = p.G * math.cos(math.radians(p.gamma_deg))
+        self.gsg = p.G * math.sin(math.radians(p.gamma_deg))
+        self.m, self.l, self.mu_t, self.ap = p.m, p.l, p.mu_t, p.Ap
+        self.reg = p.s0_reg_rps
+        self.lim = 0.5 * p.l
+        self.c = 0.0  # gain l / (2 mu_t F_N); 0 = off
+
+    def set_pressure(self, dp_pa: float) -> None:
+        fn = dp_pa * self.ap - self.gsg
+        self.c = self.gain * self.l / (2.0 * self.mu_t * fn) if fn > 0.0 and self.gain != 0.0 else 0.0
+
+    def vy(self, psi: float, v: float, w: float) -> float:
+        if self.c == 0.0:
+            return 0.0
+        s0 = -(self.gcg * math.cos(psi) + self.m * v * w) * self.c * math.tanh(w / self.reg)
+        lim = self.gain * self.lim
+        s0 = lim if s0 > lim else -lim if s0 < -lim else s0
+        return s0 * w
+
+    def grad(self, psi: float, v: float, w: float) -> tuple[float, float, float]:
+        """(d vy / d psi, d vy / d v, d vy / d w)."""
+        if self.c == 0.0:
+            return 0.0, 0.0, 0.0
+        a = self.gcg * math.cos(psi) + self.m * v * w
+        th = math.tanh(w / self.reg)
+        s0 = -a * self.c * th
+        lim = self.gain * self.lim
+        if abs(s0) >= lim:
+            return 0.0, 0.0, (lim if s0 > 0 else -lim)
+        ds_psi = self.gcg * math.sin(psi) * self.c * th
+        ds_v = -self.m * w * self.c * th
+        ds_w = -self.c * (self.m * v * th + a * (1.0 - th * th) / self.reg)
+        return w * ds_psi, w * ds_v, s0 + w * ds_w
+
+
+def f_state(x: np.ndarray, dt: float, vy_tau_s: float = 10.0, slip_tau_s: float = 5.0,
+            ss: SideslipModel | None = None, yb_tau_s: float = 60.0) -> np.ndarray:
+    """The process model x' = f(x, dt); ss adds the modelled sideslip to the vy state."""
     psi, v, w, vy = x[IPSI], x[IV], x[IW], x[IVY]
+    vy_state = vy
+    if ss is not None:
+        vy = vy + ss.vy(psi, v, w)
     pm = psi + 0.5 * w * dt
     c, s = math.cos(pm), math.sin(pm)
     out = x.copy()
     out[IX] += (v * c - vy * s) * dt
     out[IY] += (v * s + vy * c) * dt
     out[IPSI] = psi + w * dt
-    out[IVY] = vy * math.exp(-dt / vy_tau_s)
+    out[IVY] = vy_state * math.exp(-dt / vy_tau_s)
+    out[IS] = x[IS] * math.exp(-dt / slip_tau_s)
+    out[IYB] = x[IYB] * math.exp(-dt / yb_tau_s)
     return out
 
 
-def jacobian_f(x: np.ndarray, dt: float, vy_tau_s: float = 10.0) -> np.ndarray:
+def jacobian_f(x: np.ndarray, dt: float, vy_tau_s: float = 10.0, slip_tau_s: float = 5.0,
+               ss: SideslipModel | None = None, yb_tau_s: float = 60.0) -> np.ndarray:
     """F = df/dx at x."""
     psi, v, w, vy = x[IPSI], x[IV], x[IW], x[IVY]
+    if ss is not None:
+        vy = vy + ss.vy(psi, v, w)
     pm = psi + 0.5 * w * dt
     c, s = math.cos(pm), math.sin(pm)
     dxp = -(v * s + vy * c) * dt  # dX'/dpsi_m
@@ -108,6 +166,14 @@ def jacobian_f(x: np.ndarray, dt: float, vy_tau_s: float = 10.0) -> np.ndarray:
     F[IY, IPSI], F[IY, IV], F[IY, IW], F[IY, IVY] = dyp, dt * s, dyp * 0.5 * dt, dt * c
     F[IPSI, IW] = dt
     F[IVY, IVY] = math.exp(-dt / vy_tau_s)
+    F[IS, IS] = math.exp(-dt / slip_tau_s)
+    F[IYB, IYB] = math.exp(-dt / yb_tau_s)
+    if ss is not None and ss.c != 0.0:
+        g_psi, g_v, g_w = ss.grad(psi, v, w)
+        for row, k in ((IX, -dt * s), (IY, dt * c)):
+            F[row, IPSI] += k * g_psi
+            F[row, IV] += k * g_v
+            F[row, IW] += k * g_w
     return F
 
 
@@ -132,6 +198,7 @@ def heading_from_specific_force(fx: float, fy: float, v: float, w: float) -> flo
 
 _E = np.eye(NX)
 _H_PSI = _E[IPSI].copy()
+_H_YAW = _E[IPSI] + _E[IYB]
 _H_V = _E[IV].copy()
 _H_GYRO = _E[IW] + _E[IB]
 _H_POS = _E[:2].copy()
@@ -144,14 +211,18 @@ class UnicycleEKF(ExtendedKalmanFilter):
     """filterpy's EKF with the nonlinear unicycle prediction (predict_x overridden, F
     analytic) and a lean gated Joseph-form update for the scalar and 2-D measurements."""
 
-    def __init__(self, vy_tau_s: float = 10.0) -> None:
+    def __init__(self, vy_tau_s: float = 10.0, slip_tau_s: float = 5.0,
+                 ss: SideslipModel | None = None, yb_tau_s: float = 60.0) -> None:
         super().__init__(dim_x=NX, dim_z=2)
         self.vy_tau_s = vy_tau_s
+        self.slip_tau_s = slip_tau_s
+        self.yb_tau_s = yb_tau_s
+        self.ss = ss
 
     def predict_x(self, u: float = 0.0) -> None:
         """u is the step dt. Sets F at the prior state, then moves x through f."""
-        self.F = jacobian_f(self.x, u, self.vy_tau_s)
-        self.x = f_state(self.x, u, self.vy_tau_s)
+        self.F = jacobian_f(self.x, u, self.vy_tau_s, self.slip_tau_s, self.ss, self.yb_tau_s)
+        self.x = f_state(self.x, u, self.vy_tau_s, self.slip_tau_s, self.ss, self.yb_tau_s)
         self.x[IPSI] = wrap(self.x[IPSI])
 
     def predict(self, u: float = 0.0) -> None:  # same as filterpy's, without the prior copies
@@ -216,7 +287,11 @@ class Estimator:
         self._cg = math.cos(math.radians(p.gamma_deg))
         self._gc = p.g * self._cg
         self._acc_ok = abs(self._cg) >= p.ekf_acc_min_cos
-        self.ekf = UnicycleEKF(p.ekf_vy_tau_s)
+        self._acc_alpha = 1.0 - math.exp(-1.0 / (p.imu_rate_hz * p.ekf_acc_dist_tau_s))
+        # slip prior i(psi) = ekf_slip_mean + ekf_slip_sin cos(gamma) sin(psi)
+        self._slip_sin = p.ekf_slip_sin * self._cg
+        self.ss = SideslipModel(p, p.ekf_vy_model_gain)
+        self.ekf = UnicycleEKF(p.ekf_vy_tau_s, p.ekf_slip_tau_s, self.ss, p.ekf_yaw_bias_tau_s)
         self.reset(initial if initial is not None else (0.0, 0.0, 0.0), t_s)
 
     # --- state management ----------------------------------------------------------------
@@ -224,7 +299,7 @@ class Estimator:
         p = self.p
         sp, spsi = p.ekf_init_pos_sigma_m, p.ekf_init_psi_sigma_rad
         if isinstance(state, StateEstimate):
-            x0 = [state.x_m, state.y_m, state.psi_rad, state.v_mps, state.psi_dot_rps, 0.0, 0.0]
+            x0 = [state.x_m, state.y_m, state.psi_rad, state.v_mps, state.psi_dot_rps, 0.0, 0.0, 0.0, 0.0]
             t0 = state.t_s if t_s is None else t_s
             if state.pos_sigma_m > 0.0:
                 sp = state.pos_sigma_m
@@ -238,7 +313,8 @@ class Estimator:
         self.ekf.x = np.array(x0, dtype=float)
         self.ekf.P = np.diag([sp ** 2, sp ** 2, spsi ** 2, p.ekf_init_v_sigma_mps ** 2,
                               p.ekf_init_w_sigma_rps ** 2, p.ekf_init_bias_sigma_rps ** 2,
-                              p.ekf_vy_sigma_mps ** 2])
+                              p.ekf_vy_sigma_mps ** 2, p.ekf_slip_sigma ** 2,
+                              p.ekf_yaw_bias_sigma_rad ** 2])
         self.t_h = float(t0)  # filter (horizon) time
         self.t_now = float(t0)
         self._buf: list[tuple[float, int, Any]] = []
@@ -251,6 +327,7 @@ class Estimator:
         self.last_dp_t_s = float("nan")
         self._dp_repeat = 0
         self.baro_frozen = False
+        self._acc_dev2 = 0.0
         self.stats = {k: 0 for k in (
             "predict_steps", "uwb_fused", "uwb_rejected", "uwb_resets", "uwb_vel_fused",
             "uwb_vel_rejected", "yaw_fused", "yaw_rejected", "gyro_fused", "acc_fused",
@@ -274,8 +351,16 @@ class Estimator:
         Q[IW, IW] = qw2 * dt
         Q[IV, IV] = p.ekf_q_accel_mps2 ** 2 * dt
         Q[IB, IB] = p.ekf_q_gyro_bias_rps_rts ** 2 * dt
-        Q[IVY, IVY] = p.ekf_vy_sigma_mps ** 2 * (1.0 - math.exp(-2.0 * dt / p.ekf_vy_tau_s))
+        Q[IVY, IVY] = self._vy_var() * (1.0 - math.exp(-2.0 * dt / p.ekf_vy_tau_s))
+        Q[IS, IS] = p.ekf_slip_sigma ** 2 * (1.0 - math.exp(-2.0 * dt / p.ekf_slip_tau_s))
+        Q[IYB, IYB] = p.ekf_yaw_bias_sigma_rad ** 2 * (1.0 - math.exp(-2.0 * dt / p.ekf_yaw_bias_tau_s))
         self.ekf.Q = Q
+
+    def _vy_var(self) -> float:
+        """Variance the vy state is driven towards: a floor, plus the sideslip model's error
+        in s0 times the yaw rate (vy = s0 psi_dot: an error in s0 matters only in a turn)."""
+        p = self.p
+        return p.ekf_vy_sigma_mps ** 2 + (p.ekf_vy_s0_sigma_m * self.ekf.x[IW]) ** 2
 
     def _advance(self, t: float) -> None:
         dt = t - self.t_h
@@ -378,32 +463,49 @@ class Estimator:
         ekf.fuse_scalar(_H_GYRO, m.yaw_rate_rps - ekf.x[IW] - ekf.x[IB], p.ekf_gyro_sigma_rps ** 2, math.inf)
         st["gyro_fused"] += 1
         if m.yaw_rad == m.yaw_rad:
-            ok, _ = ekf.fuse_scalar(_H_PSI, wrap(m.yaw_rad - ekf.x[IPSI]), p.ekf_yaw_sigma_rad ** 2,
-                                    p.ekf_yaw_gate_chi2)
+            ok, _ = ekf.fuse_scalar(_H_YAW, wrap(m.yaw_rad - ekf.x[IPSI] - ekf.x[IYB]),
+                                    p.ekf_yaw_sigma_rad ** 2, p.ekf_yaw_gate_chi2)
             st["yaw_fused" if ok else "yaw_rejected"] += 1
         if not self._acc_ok:
             st["acc_skipped"] += 1
             return
         v, w = ekf.x[IV], ekf.x[IW]
-        fx, fy = m.accel_x_mps2, m.accel_y_mps2 - v * w
+        vy = ekf.x[IVY] + self.ss.vy(ekf.x[IPSI], v, w)
+        fx, fy = m.accel_x_mps2 + vy * w, m.accel_y_mps2 - v * w
         gc = abs(self._gc)
-        if abs(math.hypot(fx, fy) - gc) > p.ekf_acc_mag_tol * gc:
+        dev = math.hypot(fx, fy) - gc
+        # The unmodelled acceleration (track chatter, v_dot, vy_dot) shows in the magnitude;
+        # its part across gravity, which tilts the heading, is of the same order: track its
+        # level and add it to the noise (ekf_acc_dist_gain, correlation included).
+        self._acc_dev2 += self._acc_alpha * (dev * dev - self._acc_dev2)
+        if abs(dev) > p.ekf_acc_mag_tol * gc:
             st["acc_skipped"] += 1
             return
         psi_a = math.atan2(fx, fy) if self._gc > 0 else math.atan2(-fx, -fy)
-        sa = p.ekf_acc_sigma_mps2 / gc
-        ok, _ = ekf.fuse_scalar(_H_PSI, wrap(psi_a - ekf.x[IPSI]), sa * sa, p.ekf_acc_gate_chi2)
+        ra = (p.ekf_acc_sigma_mps2 ** 2 + p.ekf_acc_dist_gain * self._acc_dev2) / (gc * gc)
+        ok, _ = ekf.fuse_scalar(_H_PSI, wrap(psi_a - ekf.x[IPSI]), ra, p.ekf_acc_gate_chi2)
         st["acc_fused" if ok else "acc_rejected"] += 1
 
     def _enc_speed(self, m: EncoderMeasurement) -> float:
+        """The track speed the encoders report (calibrated by ekf_enc_scale)."""
         return self.p.ekf_enc_scale * self.p.r * 0.5 * (m.omega1_rps + m.omega2_rps)
+
+    def track_ratio(self, x: np.ndarray | None = None) -> float:
+        """Track speed / ground speed, 1 + i: the slip prior at the heading plus the state."""
+        x = self.ekf.x if x is None else x
+        return 1.0 + self.p.ekf_slip_mean + self._slip_sin * math.sin(x[IPSI]) + x[IS]
 
     def _fuse_enc(self, m: EncoderMeasurement) -> None:
         p, ekf = self.p, self.ekf
         self._last["enc"] = max(self._last["enc"], m.t_s)
         z = self._enc_speed(m)
+        x = ekf.x
+        k, v = self.track_ratio(x), x[IV]
+        h = np.zeros(NX)
+        h[IV], h[IS] = k, v
+        h[IPSI] = v * self._slip_sin * math.cos(x[IPSI])
         r = (p.ekf_enc_scale * p.ekf_enc_sigma_mps) ** 2 + (p.ekf_enc_slip_frac * z) ** 2
-        ekf.fuse_scalar(_H_V, z - ekf.x[IV], r, math.inf)
+        ekf.fuse_scalar(h, z - k * v, r, math.inf)
         self.stats["enc_fused"] += 1
 
     def _take_pressure(self, m: PressureMeasurement) -> None:
@@ -413,6 +515,8 @@ class Estimator:
             self._dp_repeat = 0
         self.baro_frozen = self._dp_repeat + 1 >= self.p.ekf_baro_freeze_n
         self.last_dp_pa, self.last_dp_t_s = m.dp_pa, m.t_s
+        if not self.baro_frozen:
+            self.ss.set_pressure(m.dp_pa)
 
     # --- output --------------------------------------------------------------------------
     def health(self) -> tuple[Health, tuple[str, ...]]:
@@ -425,11 +529,16 @@ class Estimator:
         return (Health.DEGRADED, why) if why else (Health.OK, ())
 
     def _output(self) -> None:
-        """Carry the horizon state to t_now through the buffered gyro and encoder samples."""
+        """Carry the horizon state to t_now through the buffered gyro and encoder samples
+        (speed = encoder track speed / (1 + slip), lateral speed = vy state + sideslip
+        model, decaying as in the filter)."""
         x = self.ekf.x
-        X, Y, psi, v, w, b, vy = (float(a) for a in x)
+        X, Y, psi, v, w, b, dvy = (float(a) for a in x[:IS])
+        slip = 1.0 + self.p.ekf_slip_mean + float(x[IS])
+        ss = self.ss
         t = self.t_h
         t_end = self.t_now
+        vy = dvy + ss.vy(psi, v, w)
         for t_m, _, m in self._buf:
             if t_m > t_end:
                 break
@@ -444,7 +553,10 @@ class Estimator:
             if type(m) is ImuMeasurement:
                 w = m.yaw_rate_rps - b
             elif type(m) is EncoderMeasurement:
-                v = self._enc_speed(m)
+                v = self._enc_speed(m) / (slip + self._slip_sin * math.sin(psi))
+            else:
+                continue
+            vy = dvy + ss.vy(psi, v, w)
         dt = t_end - t
         if dt > 0.0:
             pm = psi + 0.5 * w * dt
@@ -453,17 +565,46 @@ class Estimator:
             Y += (v * s + vy * c) * dt
             psi += w * dt
         lag = t_end - self.t_h
-        if lag > 0.0:
-            F = jacobian_f(x, lag, self.p.ekf_vy_tau_s)
-            self._set_q(lag)
-            P = F @ self.ekf.P @ F.T + self.ekf.Q
-        else:
-            P = self.ekf.P.copy()
-        self._out_P = P
+        self._out_P = self._output_cov(lag) if lag > 0.0 else self.ekf.P.copy()
+        P = self._out_P
         health, _ = self.health()
         self._out = StateEstimate(t_end, X, Y, wrap(psi), v, w, health,
                                   math.sqrt(0.5 * (P[IX, IX] + P[IY, IY])), math.sqrt(P[IPSI, IPSI]),
                                   vy)
+
+    def _output_cov(self, lag: float) -> np.ndarray:
+        """Covariance of the output predictor's state after ``lag`` s. The predictor runs
+        on the measured yaw rate (gyro - b) and speed (encoders / (1 + slip)), not on the
+        filter's w and v, so its heading error grows with the bias error and the gyro
+        noise, its along-track error with the slip error and the encoder noise; vy and
+        the position noise evolve as in the filter."""
+        p, x = self.p, self.ekf.x
+        F = jacobian_f(x, lag, p.ekf_vy_tau_s, p.ekf_slip_tau_s, self.ss, p.ekf_yaw_bias_tau_s)
+        k = self.track_ratio(x)
+        v = x[IV]
+        for row in (IX, IY):
+            F[row, IB] = -F[row, IW]
+            F[row, IW] = 0.0
+            F[row, IS] = -F[row, IV] * v / k
+            F[row, IV] = 0.0
+        F[IPSI, IW], F[IPSI, IB] = 0.0, -lag
+        F[IW, :] = 0.0  # w, v: the last samples, not the filter's
+        F[IV, :] = 0.0
+        F[IV, IS] = -v / k
+        F[IW, IB] = -1.0
+        Q = np.zeros((NX, NX))
+        t_imu, t_enc = 1.0 / p.imu_rate_hz, 1.0 / p.enc_rate_hz
+        rv = p.ekf_enc_sigma_mps ** 2 + (p.ekf_enc_slip_frac * v) ** 2
+        Q[IX, IX] = Q[IY, IY] = p.ekf_q_pos_mps ** 2 * lag + rv * t_enc * lag
+        Q[IPSI, IPSI] = p.ekf_gyro_sigma_rps ** 2 * t_imu * lag
+        Q[IW, IW] = p.ekf_gyro_sigma_rps ** 2
+        Q[IV, IV] = rv
+        Q[IVY, IVY] = self._vy_var() * (1.0 - math.exp(-2.0 * lag / p.ekf_vy_tau_s))
+        Q[IS, IS] = p.ekf_slip_sigma ** 2 * (1.0 - math.exp(-2.0 * lag / p.ekf_slip_tau_s))
+        Q[IB, IB] = p.ekf_q_gyro_bias_rps_rts ** 2 * lag
+        Q[IYB, IYB] = p.ekf_yaw_bias_sigma_rad ** 2 * (1.0 - math.exp(-2.0 * lag / p.ekf_yaw_bias_tau_s))
+        P = F @ self.ekf.P @ F.T + Q
+        return 0.5 * (P + P.T)
 
     def estimate(self) -> StateEstimate:
         if self._out is None:

@@ -14,8 +14,9 @@ from scipy.stats import chi2
 
 from companion.messages import (EncoderMeasurement, Health, ImuMeasurement, PressureMeasurement,
                                 StateEstimate, UwbMeasurement)
-from estimator.ekf import (IB, IPSI, IV, IVY, IW, IX, IY, NX, Estimator, f_state, h_uwb_vel,
-                           jacobian_f, jacobian_uwb_vel, wrap)
+from companion.params import Params
+from estimator.ekf import (IB, IPSI, IS, IV, IVY, IW, IX, IY, IYB, NX, Estimator, SideslipModel,
+                           f_state, h_uwb_vel, jacobian_f, jacobian_uwb_vel, wrap)
 from sitl.sensors import SensorSuite
 
 R_SPROCKET, TREAD = 0.027, 0.3
@@ -58,13 +59,19 @@ def truth_at(t, kind, s0=0.0):
                  (v + TREAD / 2 * w) / R_SPROCKET, 0.0, 3000.0, -vy * w, v * w)
 
 
+# The kinematic truth has no track slip and no friction-driven sideslip (vy = s0 psi_dot with
+# a fixed s0 at most): tell the filter so. Its defaults carry the plant's slip and sideslip
+# models, which these trajectories do not follow; an s0 of 7 cm is what the vy state must take.
+KINEMATIC_EST = dict(ekf_slip_mean=0.0, ekf_slip_sin=0.0, ekf_vy_model_gain=0.0, ekf_vy_s0_sigma_m=0.07)
+
+
 def simulate(kind="line", seed=0, T=30.0, sens=None, est=None, faults=(), s0=0.0, hook=None):
     """Run sensors + estimator at 100 Hz. Returns per-tick arrays and the estimator."""
     rng = np.random.default_rng(seed)
     s = SensorSuite(None, rng, faults, imu_truth_accel="kinematic", **(sens or {}))
     tr0 = truth_at(0.0, kind, s0)
     e = Estimator(None, StateEstimate(0.0, tr0.x_m, tr0.y_m, tr0.psi_rad, tr0.vx_mps, tr0.psi_dot_rps),
-                  **(est or {}))
+                  **{**KINEMATIC_EST, **(est or {})})
     n = int(round(T / 0.01))
     t_arr, err, health, nees3 = np.zeros(n + 1), np.zeros((n + 1, 3)), np.zeros(n + 1, int), np.zeros(n + 1)
     for k in range(n + 1):
@@ -110,10 +117,34 @@ def numjac(fun, x, eps=1e-6):
 @pytest.mark.parametrize("dt", [0.001, 0.01, 0.1, 0.5])
 def test_process_jacobian_matches_finite_differences(dt):
     rng = np.random.default_rng(3)
+    ss = SideslipModel(Params(), 0.88)
+    ss.set_pressure(3000.0)
     for _ in range(20):
-        x = rng.normal(size=NX) * np.array([1, 1, 3, 0.2, 0.5, 0.01, 0.05])
-        F = jacobian_f(x, dt, 5.0)
-        assert np.allclose(F, numjac(lambda z: f_state(z, dt, 5.0), x), atol=1e-8)
+        x = rng.normal(size=NX) * np.array([1, 1, 3, 0.2, 0.5, 0.01, 0.05, 0.05, 0.03])
+        F = jacobian_f(x, dt, 5.0, 3.0, None, 40.0)
+        assert np.allclose(F, numjac(lambda z: f_state(z, dt, 5.0, 3.0, None, 40.0), x), atol=1e-8)
+        # with the sideslip model (yaw rates where s0 is inside its clip)
+        x[IW] = rng.uniform(-0.4, 0.4)
+        F = jacobian_f(x, dt, 5.0, 3.0, ss, 40.0)
+        assert np.allclose(F, numjac(lambda z: f_state(z, dt, 5.0, 3.0, ss, 40.0), x, 1e-7), atol=1e-6)
+
+
+def test_encoder_update_learns_the_slip():
+    """Tracks slipping 8% more than the prior says: the slip state takes it up and the
+    speed estimate is the ground speed, not the track speed."""
+    e = Estimator(None, StateEstimate(0.0, 0.0, 0.0, 0.0, 0.05, 0.0), ekf_delay_s=0.0,
+                  ekf_slip_mean=0.02, ekf_slip_sin=0.0, ekf_vy_model_gain=0.0, ekf_slip_tau_s=100.0)
+    v = 0.05
+    for k in range(1, 1501):
+        t = k * 0.01
+        if k % 2 == 0:
+            om = v * 1.10 / R_SPROCKET
+            e.update(EncoderMeasurement(t, om, om))
+        if k % 2 == 0:
+            e.update(UwbMeasurement(t, v * t + 0.0, 0.0))
+        e.predict(t)
+    assert e.x[IS] == pytest.approx(0.08, abs=0.02)
+    assert e.estimate().v_mps == pytest.approx(v, abs=0.002)
 
 
 def test_uwb_velocity_jacobian_matches_finite_differences():
@@ -128,8 +159,9 @@ def test_filterpy_predict_uses_nonlinear_model():
     x0 = e.ekf.x.copy()
     e.ekf.Q = np.zeros((NX, NX))
     e.ekf.predict(0.01)
-    assert np.allclose(e.ekf.x, f_state(x0, 0.01, e.p.ekf_vy_tau_s))
-    assert np.allclose(e.ekf.F, jacobian_f(x0, 0.01, e.p.ekf_vy_tau_s))
+    args = (0.01, e.p.ekf_vy_tau_s, e.p.ekf_slip_tau_s, e.ss, e.p.ekf_yaw_bias_tau_s)
+    assert np.allclose(e.ekf.x, f_state(x0, *args))
+    assert np.allclose(e.ekf.F, jacobian_f(x0, *args))
 
 
 # --- repeatability, reset, bookkeeping ------------------------------------------------------
