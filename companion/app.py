@@ -358,9 +358,13 @@ class Companion:
                 self.vehicle.poll(now)
                 next_t += period
                 delay = next_t - self.wall_clock()
-                if delay > 0:
-                    time.sleep(delay)
-                elif delay < -0.1:  # overloaded: do not try to catch up a backlog
+                # Wait for the next tick, answering the link as soon as a datagram arrives
+                # (a mission upload is one round trip per item).
+                while delay > 0:
+                    if self.vehicle.wait_readable(delay):
+                        self.vehicle.poll()
+                    delay = next_t - self.wall_clock()
+                if delay < -0.1:  # overloaded: do not try to catch up a backlog
                     next_t = self.wall_clock()
         finally:
             self.safe_state()

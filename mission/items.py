@@ -149,14 +149,17 @@ class WallMap:
                            f"{it.name()} in frame {it.frame}: use a global (lat/lon) or local "
                            f"(1 NED, 4 ENU) frame", it.seq)
 
-    def check_inside(self, x: float, y: float, r: float, seq: int) -> None:
+    def check_inside(self, x: float, y: float, r: float, seq: int, frame: int = FRAME_LOCAL_ENU) -> None:
+        # Which item field carries wall X: y (param6) for global and NED frames, x for ENU.
+        cx, cy = ((MISSION_INVALID_PARAM5_X, MISSION_INVALID_PARAM6_Y) if frame == FRAME_LOCAL_ENU
+                  else (MISSION_INVALID_PARAM6_Y, MISSION_INVALID_PARAM5_X))
         m = self.margin + r
         if not (self.x_min + m <= x <= self.x_max - m):
-            raise MissionError(MISSION_INVALID_PARAM5_X,
+            raise MissionError(cx,
                                f"X = {x:.2f} m (reach {r:.2f} m) is outside the wall "
                                f"[{self.x_min + self.margin:.2f}, {self.x_max - self.margin:.2f}] m", seq)
         if not (self.y_min + m <= y <= self.y_max - m):
-            raise MissionError(MISSION_INVALID_PARAM6_Y,
+            raise MissionError(cy,
                                f"Y = {y:.2f} m (reach {r:.2f} m) is outside the wall "
                                f"[{self.y_min + self.margin:.2f}, {self.y_max - self.margin:.2f}] m", seq)
 
@@ -187,7 +190,7 @@ def check_item(it: MissionItem, wall: WallMap, p: Params) -> None:
                                    f"{it.name()}: param1 {it.param1} must be > 0", seq)
         elif not (_f(it.param1) >= 0.0):
             raise MissionError(MISSION_INVALID_PARAM1, f"hold time {it.param1} s must be >= 0", seq)
-        wall.check_inside(x, y, r, seq)
+        wall.check_inside(x, y, r, seq, it.frame)
     elif it.command in (NAV_DELAY, CONDITION_DELAY):
         if not (_f(it.param1, -1.0) >= 0.0):
             raise MissionError(MISSION_INVALID_PARAM1, f"{it.name()}: delay {it.param1} s must be >= 0", seq)

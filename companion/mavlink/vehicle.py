@@ -17,6 +17,7 @@ reported with a STATUSTEXT and counted, never raised into the control loop.
 from __future__ import annotations
 
 import os
+import select
 import time
 from typing import Callable, Protocol
 
@@ -176,6 +177,15 @@ class MavlinkVehicle:
         mav.buf_index = 0
         mav.expected_length = 8  # HEADER_LEN_V1 + 2: start looking for a new frame
         return out
+
+    def wait_readable(self, timeout_s: float) -> bool:
+        """Wait up to timeout_s for a datagram (True if one is waiting)."""
+        try:
+            r, _, _ = select.select([self.conn.port], [], [], max(timeout_s, 0.0))
+        except (OSError, ValueError, AttributeError):
+            time.sleep(max(timeout_s, 0.0))
+            return False
+        return bool(r)
 
     def poll(self, now: float | None = None, max_datagrams: int = 200) -> None:
         now = self.clock() if now is None else now
