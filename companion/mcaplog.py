@@ -190,7 +190,8 @@ class McapLog:
 
     def __init__(self, path: str | Path, *, profile: str = "", flush_period_s: float = 0.5,
                  chunk_size: int = 512 * 1024, epoch_ns: int = SIM_EPOCH_NS, fsync_period_s: float = 0.0,
-                 zstd_level: int = 1, sigterm: bool = True, encoding: str = "json") -> None:
+                 zstd_level: int = 1, sigterm: bool = True, encoding: str = "json",
+                 pose_period_s: float = 0.05) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._f = open(self.path, "wb")
@@ -199,7 +200,9 @@ class McapLog:
         self.flush_period_s = flush_period_s
         self.fsync_period_s = fsync_period_s
         self._chunk_size = chunk_size
-        self._zstd = zstandard.ZstdCompressor(level=zstd_level)
+        # Parameters for chunk-sized inputs: small tables that stay in cache between chunks.
+        self._zstd = zstandard.ZstdCompressor(compression_params=zstandard.ZstdCompressionParameters.from_level(
+            zstd_level, source_size=64 * 1024))
         self._next_flush = flush_period_s
         self._next_fsync = fsync_period_s if fsync_period_s > 0 else math.inf
         self._pos = 0
@@ -229,7 +232,10 @@ class McapLog:
         Header(profile, f"wallclimb/{version['wallclimb']}").write(self._rb)
         self._emit()
         self._log_ch = self._register("/events", FOXGLOVE_LOG_SCHEMA, "foxglove.Log")
-        self._tf_ch = self._pose_ch = None
+        self._tf_ch = None
+        self._pose_chs: dict[str, int | None] = {}
+        self.pose_period_s = pose_period_s
+        self._pose_last: dict[str, float] = {}
         self.metadata("clock", {"epoch_ns": epoch_ns, "time_base": "sim"})
         self.metadata("version", version)
         self._f.flush()
@@ -336,33 +342,44 @@ class McapLog:
         self._add(self._log_ch, t_s, json.dumps(rec).encode())
 
     # -- the robot on the wall -----------------------------------------------------------
-    def pose_channels(self, pose_topic: str | None = "/pose", tf_topic: str | None = "/tf") -> None:
-        """Register foxglove.FrameTransform on ``tf_topic`` and foxglove.PoseInFrame on
-        ``pose_topic`` (either may be None). ``write_pose`` calls this on first use."""
+    def pose_channels(self, child: str = "base_link", pose_topic: str | None = "",
+                      tf_topic: str | None = "/tf") -> None:
+        """Register foxglove.FrameTransform on ``tf_topic`` (one channel for every child
+        frame) and foxglove.PoseInFrame for ``child`` on ``pose_topic`` (default ``/pose``
+        for base_link, ``/pose/<child>`` for another, e.g. the estimate); None for none.
+        ``write_pose`` calls this on first use of a child frame."""
         if tf_topic and self._tf_ch is None:
             self._tf_ch = self._register(tf_topic, FOXGLOVE_FRAME_TRANSFORM_SCHEMA, "foxglove.FrameTransform")
-        if pose_topic and self._pose_ch is None:
-            self._pose_ch = self._register(pose_topic, FOXGLOVE_POSE_IN_FRAME_SCHEMA, "foxglove.PoseInFrame")
-        self._pose_registered = True
+        if pose_topic == "":
+            pose_topic = "/pose" if child == "base_link" else f"/pose/{child}"
+        self._pose_chs[child] = (self._register(pose_topic, FOXGLOVE_POSE_IN_FRAME_SCHEMA, "foxglove.PoseInFrame")
+                                 if pose_topic else None)
 
     def write_pose(self, t_s: float, x: float, y: float, psi: float, frame: str = "wall",
                    child: str = "base_link") -> None:
         """The robot's pose on the wall plane (x, y in m, heading psi in rad about the wall
-        normal): a FrameTransform frame -> child and a PoseInFrame in ``frame``."""
-        if not getattr(self, "_pose_registered", False):
-            self.pose_channels()
+        normal): a FrameTransform frame -> child on /tf and a PoseInFrame in ``frame``. At
+        most one per ``pose_period_s`` (20 Hz) for each child frame: enough for Foxglove's
+        3D panel, and the numeric series hold the full-rate path."""
+        last = self._pose_last.get(child)
+        if last is not None and t_s - last < self.pose_period_s - 1e-9:
+            return
+        if not math.isfinite(x + y + psi):
+            return  # Foxglove's JSON has no NaN; a missing pose is simply not sent
+        self._pose_last[child] = t_s
+        if child not in self._pose_chs:
+            self.pose_channels(child)
         ns = self._t_ns(t_s)
         sec, nsec = divmod(ns, 1_000_000_000)
         qz, qw = math.sin(0.5 * psi), math.cos(0.5 * psi)
-        if not math.isfinite(x + y + psi):
-            return  # Foxglove's JSON has no NaN; a missing pose is simply not sent
         if self._tf_ch is not None:
             self._add(self._tf_ch, t_s, (
                 '{"timestamp":{"sec":%d,"nsec":%d},"parent_frame_id":"%s","child_frame_id":"%s",'
                 '"translation":{"x":%r,"y":%r,"z":0.0},"rotation":{"x":0.0,"y":0.0,"z":%r,"w":%r}}'
                 % (sec, nsec, frame, child, x, y, qz, qw)).encode())
-        if self._pose_ch is not None:
-            self._add(self._pose_ch, t_s, (
+        pose_ch = self._pose_chs[child]
+        if pose_ch is not None:
+            self._add(pose_ch, t_s, (
                 '{"timestamp":{"sec":%d,"nsec":%d},"frame_id":"%s","pose":{"position":'
                 '{"x":%r,"y":%r,"z":0.0},"orientation":{"x":0.0,"y":0.0,"z":%r,"w":%r}}}'
                 % (sec, nsec, frame, x, y, qz, qw)).encode())

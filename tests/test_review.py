@@ -120,7 +120,7 @@ def test_a_log_of_the_previous_writer_with_an_estimate(tmp_path):
 
 def test_every_channel_decodes_with_the_mcap_reader(tmp_path):
     path = tmp_path / "all.mcap"
-    with McapLog(path, sigterm=False) as log:
+    with McapLog(path, sigterm=False, pose_period_s=0.0) as log:
         log.metadata("run", {"scenario": "synthetic"})
         log.channel("/json", ("a", "b"))
         log.channel("/cdr", ("a", "b"), encoding="cdr")
@@ -178,3 +178,15 @@ def test_every_channel_decodes_with_the_mcap_reader(tmp_path):
     np.testing.assert_allclose(d.series["/tf"]["psi_rad"], 0.01 * np.arange(300) - 1.0, atol=1e-12)
     np.testing.assert_allclose(d.series["/pose"]["x_m"], 0.1 * np.arange(300))
     assert [(e.t_s, e.level, e.message) for e in d.events] == [(1.5, "warning", "something")]
+
+
+def test_pose_is_decimated_to_its_period(tmp_path):
+    with McapLog(tmp_path / "p.mcap", sigterm=False) as log:  # default 0.05 s
+        for k in range(100):
+            log.write_pose(k * 0.01, 0.0, 0.0, 0.0)
+            log.write_pose(k * 0.01, 0.0, 0.0, 0.0, child="base_link_estimate")
+    d = read_log(tmp_path / "p.mcap")
+    tf = d.series["/tf"]
+    assert len(tf["t_s"]) == 2 * 20
+    assert set(tf["child_frame_id"]) == {"base_link", "base_link_estimate"}
+    assert len(d.series["/pose"]["t_s"]) == len(d.series["/pose/base_link_estimate"]["t_s"]) == 20
