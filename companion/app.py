@@ -39,7 +39,7 @@ from companion.model import RobotModel
 from companion.params import Params
 from companion.suction import SuctionController
 from companion.trajectory import DrivableReference, make_controller
-from mission.items import MissionError, MissionItem, MissionPlan, build_plan, waypoint_wall
+from mission.items import MissionError, MissionItem, MissionPlan, build_plan, has_home, waypoint_wall
 from mission.reference import Pose
 
 DEFAULT_LINK = "udpout:127.0.0.1:14550"
@@ -165,12 +165,14 @@ class Companion:
             return "mission start refused: no mission stored"
         if not self.armed:
             return "mission start refused: not armed"
+        if first is None and self.mode is modes.AUTO and self.plan is not None:
+            return None  # already driving (MAVSDK sets AUTO, then sends MISSION_START)
         if first is not None:
             why = self.set_current(first)
             if why:
                 return why
         elif self.mission_state() == STATE_COMPLETE:
-            self.set_current(1 if self.vehicle.home_item else 0)
+            self.set_current(1 if self._home else 0)
         self._stop_driving()
         self.mode = modes.AUTO
         why = self._start_driving()
@@ -181,7 +183,7 @@ class Companion:
         return None
 
     def set_current(self, seq: int) -> str | None:
-        lo = 1 if self.vehicle.home_item else 0
+        lo = 1 if self._home else 0
         if not lo <= seq < len(self.items):
             return f"item {seq} is not in the mission ({lo}..{len(self.items) - 1})"
         ms = self.vehicle.mission
@@ -212,7 +214,11 @@ class Companion:
 
     # --- missions ---------------------------------------------------------------------------
     def _drivable_items(self) -> bool:
-        return len(self.items) > (1 if self.vehicle.home_item else 0)
+        return len(self.items) > (1 if self._home else 0)
+
+    @property
+    def _home(self) -> bool:
+        return has_home(self.items, self.vehicle.home_item)
 
     def mission_state(self) -> int:
         return self.vehicle.mission.state
@@ -232,7 +238,7 @@ class Companion:
                 if not self._drivable_items():
                     return "no mission stored"
                 self.plan = build_plan(self.items, self._pose(), self.params,
-                                       home_item=self.vehicle.home_item, first=ms.current, t_start_s=t)
+                                       home_item=self._home, first=ms.current, t_start_s=t)
                 ms.current = self.plan.first
                 ms.state = STATE_ACTIVE
                 self._reported = {s for s in self._reported if s < self.plan.first}

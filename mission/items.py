@@ -16,8 +16,10 @@ Commands: NAV_WAYPOINT (16, p1 = hold time s), NAV_LOITER_TURNS (18, p1 turns, p
 CONDITION_DELAY (112, p1 s), DO_CHANGE_SPEED (178, p2 m/s, -1 or NaN = unchanged). Any other
 command is refused (MAV_MISSION_UNSUPPORTED) with its number in the reason.
 
-With the ArduPilot identity item 0 is the home position (MAVProxy, MAVSDK and QGC all send
-one then) and is not driven; with the PX4 identity every item is driven.
+With the ArduPilot identity an item 0 that is a NAV_WAYPOINT in frame 0 (GLOBAL, absolute
+altitude) is the home position, as MAVProxy's WPL files and QGC (ArduPilot) send it, and is
+not driven; MAVSDK 4.1 sends no home item (its waypoints are frame 3), so its item 0 is
+driven. With the PX4 identity every item is driven.
 
 A mission becomes reference segments (mission/reference.py): each waypoint leg is a pivot
 at the corner (skipped below mis_corner_deg) then a straight line; a circle is approached
@@ -199,6 +201,15 @@ def check_item(it: MissionItem, wall: WallMap, p: Params) -> None:
         if not (math.isnan(v) or v == -1.0 or 0.0 < v <= p.v_max_mps):
             raise MissionError(MISSION_INVALID_PARAM2,
                                f"speed {v} m/s outside (0, {p.v_max_mps}] (v_max_mps)", seq)
+
+
+def has_home(items: list[MissionItem], ardupilot: bool) -> bool:
+    """Item 0 is a home position (ArduPilot convention), not a place to drive to."""
+    return bool(ardupilot and items and is_home_item(items[0]))
+
+
+def is_home_item(it: MissionItem) -> bool:
+    return it.seq == 0 and it.command == NAV_WAYPOINT and it.frame == FRAME_GLOBAL
 
 
 def check_mission(items: list[MissionItem], p: Params, home_item: bool) -> None:

@@ -27,7 +27,7 @@ from typing import Callable
 from mission.items import (GLOBAL_FRAMES, MISSION_ACCEPTED, MISSION_DENIED, MISSION_ERROR,
                            MISSION_INVALID_SEQUENCE, MISSION_NO_SPACE, MISSION_OPERATION_CANCELLED,
                            MISSION_UNSUPPORTED, MissionError, MissionItem, WallMap, check_item,
-                           check_mission)
+                           check_mission, has_home, is_home_item)
 
 TYPE_MISSION, TYPE_FENCE, TYPE_RALLY, TYPE_ALL = 0, 1, 2, 255
 # MISSION_STATE
@@ -153,7 +153,7 @@ class MissionProtocol:
             return
         try:
             it = MissionItem.from_msg(m)
-            if not (self.home_item() and it.seq == 0):
+            if not (self.home_item() and is_home_item(it)):
                 check_item(it, WallMap.from_params(self.params()), self.params())
         except MissionError as e:
             self._cancel(e.code, str(e) if e.seq is not None else f"item {m.seq}: {e}", m.seq)
@@ -165,7 +165,7 @@ class MissionProtocol:
             return
         self._up = None
         try:
-            check_mission(up.items, self.params(), self.home_item())
+            check_mission(up.items, self.params(), has_home(up.items, self.home_item()))
             why = self.upload_refusal()
             if why:
                 raise MissionError(MISSION_DENIED, why)
@@ -202,7 +202,7 @@ class MissionProtocol:
 
     def _store(self, items: list[MissionItem]) -> None:
         self.items = list(items)
-        self.current = 1 if (self.home_item() and len(items) > 1) else 0
+        self.current = 1 if (has_home(items, self.home_item()) and len(items) > 1) else 0
         self.state = STATE_NOT_STARTED if items else STATE_NO_MISSION
         self.on_stored(self.items)
         self.send_current()

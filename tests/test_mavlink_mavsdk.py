@@ -1,0 +1,99 @@
+"""MAVSDK 4 (the native binding, its mavsdk_server inside) as the ground station.
+
+The vehicle sends (udpout) to MAVSDK listening on udpin://0.0.0.0:PORT on loopback. The
+simulated robot runs at 10x real time (lockstep hardware), the link in real time.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+
+mavsdk = pytest.importorskip("mavsdk")
+from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
+from mavsdk.plugins.action import Action  # noqa: E402
+from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan  # noqa: E402
+from mavsdk.plugins.mission_raw import MissionItem as RawItem  # noqa: E402
+from mavsdk.plugins.mission_raw import MissionRaw  # noqa: E402
+from mavsdk.plugins.param import Param  # noqa: E402
+from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
+
+from companion.params import Params  # noqa: E402
+from mavlink_support import free_udp_port, running_companion  # noqa: E402
+from mission.items import WallMap  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def sdk():
+    port = free_udp_port()
+    p = Params()
+    with running_companion(p, link=f"udpout:127.0.0.1:{port}", speedup=10) as (app, _):
+        m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        m.add_any_connection(f"udpin://0.0.0.0:{port}")
+        system = m.first_autopilot(5.0)
+        assert system is not None, "MAVSDK found no autopilot"
+        yield app, system, WallMap.from_params(p)
+        m.destroy()
+
+
+def test_mission_upload_arm_start_progress_to_completion(sdk):
+    app, system, wm = sdk
+    mis, act, tel = Mission(system), Action(system), Telemetry(system)
+    items = []
+    for x, y in [(1.0, 1.25), (1.25, 1.25)]:
+        lat, lon = wm.wall_to_latlon(x, y)
+        items.append(MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=0.0,
+                                 speed_m_s=0.1, is_fly_through=True))
+    mis.upload_mission(MissionPlan(items))
+    down = mis.download_mission()
+    assert len(down.mission_items) == 2
+    assert down.mission_items[1].longitude_deg == pytest.approx(items[1].longitude_deg, abs=1e-7)
+    act.arm()
+    time.sleep(0.3)
+    assert tel.armed()
+    mis.start_mission()
+    end = time.monotonic() + 20
+    while time.monotonic() < end and not mis.is_mission_finished():
+        time.sleep(0.2)
+    assert mis.is_mission_finished()
+    assert app.mode.name == "HOLD"
+    s = app.snapshot()
+    assert math.hypot(s.x_m - 1.25, s.y_m - 1.25) < 0.1
+    pos = tel.position()
+    x, y = wm.latlon_to_wall(pos.latitude_deg, pos.longitude_deg)
+    assert math.hypot(x - s.x_m, y - s.y_m) < 0.05
+    act.disarm()
+
+
+def test_param_get_set(sdk):
+    app, system, _ = sdk
+    prm = Param(system)
+    assert prm.get_param_float("Kx") == pytest.approx(app.params.Kx, rel=1e-6)
+    prm.set_param_float("Kx", 0.61)
+    assert app.params.Kx == pytest.approx(0.61)
+    assert prm.get_param_int("mis_max_items") == 500
+    prm.set_param_int("mis_max_items", 400)
+    assert app.params.mis_max_items == 400
+    with pytest.raises(Exception):
+        prm.set_param_float("Ks", 99.0)
+    assert app.params.Ks == Params().Ks
+
+
+def test_mission_raw_local_frame(sdk):
+    app, system, _ = sdk
+    raw = MissionRaw(system)
+    pts = [(2.0, 2.0), (2.5, 2.0)]  # wall X, Y in LOCAL_ENU, metres x 1e4 (spec)
+    items = [RawItem(seq=k, frame=4, command=16, current=int(k == 0), autocontinue=1, param1=0.0,
+                     param2=0.0, param3=0.0, param4=float("nan"), x=int(x * 1e4), y=int(y * 1e4),
+                     z=0.0, mission_type=0) for k, (x, y) in enumerate(pts)]
+    raw.upload_mission(items)
+    assert [(i.frame, i.x / 1e4, i.y / 1e4) for i in app.items] == [(4, 2.0, 2.0), (4, 2.5, 2.0)]
+    got = raw.download_mission()
+    assert [(i.x, i.y) for i in got] == [(i.x, i.y) for i in items]
+    bad = [RawItem(seq=0, frame=4, command=16, current=1, autocontinue=1, param1=0.0, param2=0.0,
+                   param3=0.0, param4=0.0, x=int(50 * 1e4), y=int(2e4), z=0.0, mission_type=0)]
+    with pytest.raises(Exception):
+        raw.upload_mission(bad)
+    assert len(app.items) == 2
