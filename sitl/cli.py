@@ -5,6 +5,7 @@
     sitl compare SCENARIO... [--set ...] [--json]   FLCT and PID side by side
     sitl params                                the parameter table (name, default, unit, range)
     sitl report [--out docs/reproduction.md]   the reproduction report of the paper's scenarios
+    sitl review LOG.mcap [--compare LOG2 ...] [--out DIR] [--json]   review a log: metrics, events, plots
 """
 
 from __future__ import annotations
@@ -145,6 +146,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("report", help="write the reproduction report")
     rp.add_argument("--out", default="docs/reproduction.md")
     rp.set_defaults(func=cmd_report)
+    from sitl.review import add_subcommand as add_review
+    add_review(sub)
     return ap
 
 

@@ -138,12 +138,14 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
         sps.append(fan.setpoint_pa); sats.append(cmd.saturated)
         if log and k % log_every == 0:
             log.write("/truth", t, [getattr(tr, f) for f in TRUTH_FIELDS])
+            log.write_pose(t, tr.x_m, tr.y_m, tr.psi_rad)
             log.write("/reference", t, (ref.x_m, ref.y_m, ref.psi_rad, ref.v_mps, ref.psi_dot_rps))
             log.write("/errors", t, (ex, ey, epsi, *err.gains))
             log.write("/commands", t, (cmd.omega1_rps, cmd.omega2_rps, cmd.force1_n, cmd.force2_n,
                                        float(cmd.saturated), fan.fan_rpm))
             log.write("/pressure", t, (tr.dp_pa, fan.setpoint_pa, dp_min_true, tr.dp_pa - dp_min_true))
             if use_ekf:
+                log.write_pose(t, est.x_m, est.y_m, est.psi_rad, child="base_link_estimate")
                 log.write("/estimate", t, (est.x_m, est.y_m, est.psi_rad, est.v_mps, est.psi_dot_rps,
                                            est.vy_mps, int(est.health), est.pos_sigma_m, est.psi_sigma_rad))
 
