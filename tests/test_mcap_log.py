@@ -32,12 +32,16 @@ def test_run_log_decodes_with_the_mcap_reader(tmp_path):
         for schema, channel, message in reader.iter_messages():
             rec = json.loads(message.data)
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
-            if channel.topic != "/events":
+            if "t_s" in rec:
                 # log_time is the fixed epoch plus sim time
                 assert message.log_time == SIM_EPOCH_NS + round(rec["t_s"] * 1e9)
-                last[channel.topic] = rec
+            last[channel.topic] = rec
     # 30 s at 50 Hz
     assert counts["/truth"] == counts["/pressure"] == 1500
     assert counts["/events"] >= 2
     assert last["/truth"]["x_m"] > 1.5  # it drove along the 1.65 m line
+    # the robot on the wall as Foxglove expects it
+    assert last["/tf"]["parent_frame_id"] == "wall" and last["/tf"]["child_frame_id"] == "base_link"
+    assert abs(last["/tf"]["translation"]["x"] - last["/truth"]["x_m"]) < 0.01  # pose at 20 Hz
+    assert counts["/pose"] > 0
     assert res.metrics["completed"]
