@@ -1,0 +1,66 @@
+"""Failsafes in simulated time (no link thread): trigger after their persistence, act, clear."""
+
+from __future__ import annotations
+
+from companion.mavlink import modes
+from companion.messages import Health
+from companion.params import Params
+from mavlink_support import free_udp_port
+from mission.items import home_item, waypoint_wall
+from sitl.companion_sim import build_companion
+
+
+def _app(**kw):
+    return build_companion(Params(**kw), f"udpin:127.0.0.1:{free_udp_port()}")
+
+
+def _ticks(app, s):
+    for _ in range(int(s * app.params.ctrl_rate_hz)):
+        app.tick()
+
+
+def test_suction_failsafe_stops_with_full_suction():
+    app = _app()
+    assert app.arm(True, False) is None
+    app.hw.dp_bias_pa = -9000.0  # the gauge reads far below dp_min (more than the fan can make up)
+    _ticks(app, 0.1)
+    assert not app.failsafes.active  # persistence 0.2 s
+    _ticks(app, 0.3)
+    assert [f.name for f in app.failsafes.active] == ["suction"]
+    assert app.mode is modes.HOLD and app.hw.cmd[2] == app.params.fan_max_rpm
+    assert app.hw.cmd[0] == 0.0 and app.hw.cmd[1] == 0.0
+    app.hw.dp_bias_pa = 0.0
+    _ticks(app, 0.1)
+    assert not app.failsafes.active
+    app.close()
+
+
+def test_estimator_failsafe_holds_mission():
+    app = _app()
+    p = app.params
+    app.vehicle.mission._store([home_item(p), waypoint_wall(1, 1.0, 2.0, p)])
+    assert app.set_mode(modes.AUTO) is None and app.arm(True, False) is None
+    _ticks(app, 1.0)
+    app.hw.health_override = Health.FAILED
+    _ticks(app, 1.0)
+    assert app.mode is modes.AUTO  # 1.5 s persistence
+    _ticks(app, 0.6)
+    assert app.mode is modes.HOLD and "ekf" in [f.name for f in app.failsafes.active]
+    app.close()
+
+
+def test_gcs_heartbeat_lost_holds():
+    clock = [0.0]
+    app = build_companion(Params(fs_gcs_timeout_s=1.0), f"udpin:127.0.0.1:{free_udp_port()}",
+                          wall_clock=lambda: clock[0])
+    p = app.params
+    app.vehicle.mission._store([home_item(p), waypoint_wall(1, 1.0, 2.0, p)])
+    app.vehicle.gcs_last_heartbeat = 0.0
+    assert app.set_mode(modes.AUTO) is None and app.arm(True, False) is None
+    clock[0] = 0.5
+    _ticks(app, 0.1)
+    assert app.mode is modes.AUTO
+    clock[0] = 1.6
+    _ticks(app, 0.1)
+    assert app.mode is modes.HOLD and app.failsafes.active[0].name == "gcs"
+    app.close()
