@@ -25,7 +25,6 @@ section) for the tests.
 
 from __future__ import annotations
 
-import json
 import math
 import tempfile
 from dataclasses import dataclass, field
@@ -111,21 +110,17 @@ def run_case(name: str, controller: str = "flct", overrides: dict[str, Any] | No
 
 def read_paths(mcap_path: str | Path) -> tuple[dict[str, dict[str, np.ndarray]], int]:
     """Positions on the /truth and /reference channels of a run's MCAP log, and how many
-    messages the log holds on those channels."""
-    from mcap.reader import make_reader
+    messages the log holds on those channels (read with the log reader the review uses,
+    whatever the channels' encoding)."""
+    from companion.mcap_recover import read_log
 
-    topics = ("/truth", "/reference")
-    acc: dict[str, dict[str, list[float]]] = {t: {"t_s": [], "x_m": [], "y_m": []} for t in topics}
-    n = 0
-    with open(mcap_path, "rb") as f:
-        for _schema, channel, message in make_reader(f).iter_messages(topics=list(topics)):
-            d = json.loads(message.data)
-            rec = acc[channel.topic]
-            for k in rec:
-                v = d.get(k)
-                rec[k].append(float("nan") if v is None else float(v))
-            n += 1
-    return {t: {k: np.asarray(v) for k, v in rec.items()} for t, rec in acc.items()}, n
+    d = read_log(mcap_path)
+    out, n = {}, 0
+    for t in ("/truth", "/reference"):
+        s = d.series[t]
+        out[t] = {k: np.asarray(s[k], dtype=float) for k in ("t_s", "x_m", "y_m")}
+        n += len(out[t]["t_s"])
+    return out, n
 
 
 def ref_distance(name: str, t_s: float | None) -> float | None:

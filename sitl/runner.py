@@ -32,7 +32,7 @@ from sitl.sensors import SensorSuite
 TRUTH_FIELDS = ("x_m", "y_m", "psi_rad", "vx_mps", "vy_mps", "psi_dot_rps", "omega1_rps",
                 "omega2_rps", "fan_rpm", "dp_pa", "fn1_n", "fn2_n")
 REF_FIELDS = ("x_m", "y_m", "psi_rad", "v_mps", "psi_dot_rps")
-ERR_FIELDS = ("ex_m", "ey_m", "epsi_rad", "Ky", "Kpsi", "Kp")
+ERR_FIELDS = ("ex_m", "ey_m", "epsi_rad", "ky", "kpsi", "kp")  # ros2msg field names are lower case
 CMD_FIELDS = ("omega1_cmd_rps", "omega2_cmd_rps", "force1_n", "force2_n", "saturated", "fan_cmd_rpm")
 PRESSURE_FIELDS = ("dp_pa", "setpoint_pa", "dp_min_pa", "margin_pa")
 EST_FIELDS = ("x_m", "y_m", "psi_rad", "v_mps", "psi_dot_rps", "vy_mps", "health", "pos_sigma_m", "psi_sigma_rad")
@@ -79,8 +79,11 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
     if use_ekf:
         sensors = SensorSuite(p, np.random.default_rng(p.seed))
         estimator = Estimator(p, initial=(init.x_m, init.y_m, init.psi_rad), t_s=0.0)
+        nees_pos, nees_psi, degraded = [], [], []  # per-part NEES, health != OK per tick
 
-    log = McapLog(mcap_path) if mcap_path else None
+    # Numeric series in CDR with ros2msg schemas (Foxglove and PlotJuggler read them): a third
+    # of the JSON cost per message (bench/bench_logging.py).
+    log = McapLog(mcap_path, encoding="cdr") if mcap_path else None
     if log:
         log.metadata("run", {"scenario": scenario.name, "controller": p.controller,
                              "duration_s": scenario.duration_s, "source": scenario.source})
@@ -123,6 +126,9 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
             P = estimator.covariance[:3, :3]
             pos_err2.append(e[0] * e[0] + e[1] * e[1]); psi_err.append(e[2])
             nees.append(float(e @ np.linalg.solve(P, e)))
+            nees_pos.append(float(e[:2] @ np.linalg.solve(P[:2, :2], e[:2])))
+            nees_psi.append(float(e[2] * e[2] / P[2, 2]))
+            degraded.append(est.health != Health.OK)
         else:
             est, dp_meas = true_state, tr.dp_pa
         path = traj.at(t)
@@ -188,6 +194,11 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
         metrics["est_heading_rmse_deg"] = float(np.degrees(np.sqrt(np.mean(np.square(psi_err)))))
         metrics["nees_mean"] = float(np.mean(nees_a))
         metrics["nees_in_95_share"] = float(np.mean((nees_a >= lo) & (nees_a <= hi)))
+        # which part is off: position (2 dof, mean 2) or heading (1 dof, mean 1)
+        metrics["nees_pos_mean"] = float(np.mean(nees_pos))
+        metrics["nees_psi_mean"] = float(np.mean(nees_psi))
+        metrics["est_position_err_max_m"] = float(np.sqrt(np.max(pos_err2)))
+        metrics["health_degraded_s"] = float(np.sum(degraded)) * ctrl_dt
         metrics["uwb_rejected"] = int(estimator.stats.get("uwb_rejected", 0))
         metrics["estimator_events"] = [f"{te:.2f} s: {msg}" for te, msg, _ in events if msg.startswith("estimator")]
     metrics["sim_time_s"] = sim_time
