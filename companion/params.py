@@ -298,6 +298,13 @@ SENSOR_SPECS: tuple[ParamSpec, ...] = (
     _p("uwb_blackout_mean_s", 2.0, "s", 0.0, 600.0, "sensors", "Mean length of a random blackout spell (exponential)."),
     _p("uwb_blackout_t_s", -1.0, "s", -1.0, 1e6, "sensors", "Start of a scheduled UWB blackout, -1 = none."),
     _p("uwb_blackout_s", 3.0, "s", 0.0, 1e6, "sensors", "Length of the scheduled UWB blackout."),
+    _p("uwb_burst_t_s", -1.0, "s", -1.0, 1e6, "sensors",
+       "Start of scheduled bursts of outliers (multipath): every sample of a burst is moved by "
+       "uwb_burst_m in one direction, drawn per burst. -1 = none."),
+    _p("uwb_burst_s", 0.5, "s", 0.0, 1e6, "sensors", "Length of each outlier burst."),
+    _p("uwb_burst_m", 0.5, "m", 0.0, 100.0, "sensors", "Offset of the samples in an outlier burst."),
+    _p("uwb_burst_n", 1, "-", 1, 10000, "sensors", "Number of outlier bursts."),
+    _p("uwb_burst_every_s", 4.0, "s", 0.0, 1e6, "sensors", "Period of the outlier bursts."),
     _p("uwb_vel_enable", 0, "-", 0, 1, "sensors", "1: the tag also reports its velocity (TagFrame0 vel)."),
     _p("uwb_vel_sigma_mps", 0.05, "m/s", 0.0, 5.0, "sensors", "White noise on the reported velocity per axis. Chosen."),
     _p("uwb_report_sigma", 1, "-", 0, 1, "sensors",
@@ -431,8 +438,8 @@ ESTIMATOR_SPECS: tuple[ParamSpec, ...] = (
        "Time constant of that running mean."),
     _p("ekf_acc_gate_chi2", 16.0, "-", 0.1, 1000.0, "estimator", "Gate on the gravity-heading innovation (4 sigma)."),
     _p("ekf_enc_scale", 1.0, "-", 0.5, 1.5, "estimator",
-       "Fixed ratio ground speed / track speed r(w1+w2)/2, i.e. 1 - slip. Fixed, not a state: "
-       "see estimator/ekf.py."),
+       "Calibration of the encoder speed r(w1+w2)/2 (sprocket radius error). Track slip is "
+       "not in it: that is the slip prior (ekf_slip_*) and state."),
     _p("ekf_enc_sigma_mps", 0.003, "m/s", 1e-5, 10.0, "estimator",
        "Encoder speed noise assumed by the filter (quantisation 2 pi r / (cpr dt) / sqrt(6) "
        "~ 0.7 mm/s, plus slip variation)."),
@@ -457,6 +464,24 @@ ESTIMATOR_SPECS: tuple[ParamSpec, ...] = (
     _p("ekf_init_bias_sigma_rps", 0.01, "rad/s", 1e-6, 1.0, "estimator", "Initial gyro bias sigma."),
     _p("ekf_fail_pos_sigma_m", 0.5, "m", 0.001, 100.0, "estimator", "Position sigma beyond which health is FAILED."),
     _p("ekf_fail_psi_sigma_rad", _D(20.0), "rad", 1e-3, 4.0, "estimator", "Heading sigma beyond which health is FAILED."),
+    _p("ekf_nis_tau_s", 1.0, "s", 0.01, 100.0, "estimator",
+       "Time constant of the heading consistency monitor (running mean of the gravity heading's "
+       "normalised squared innovation, 1 when consistent)."),
+    _p("ekf_nis_warn", 6.0, "-", 1.0, 1000.0, "estimator",
+       "Health DEGRADED ('heading') while that running mean exceeds this: the heading "
+       "references and the gyro disagree (a gyro bias step, a magnetised or bumped IMU)."),
+    _p("ekf_gyro_check_s", 2.0, "s", 0.1, 100.0, "estimator",
+       "Window of the gyro consistency check (integrated gyro against the heading from gravity)."),
+    _p("ekf_gyro_check_avg", 20, "-", 1, 10000, "estimator",
+       "Samples averaged at each end of the window."),
+    _p("ekf_gyro_check_rad", 0.015, "rad", 1e-4, 3.2, "estimator",
+       "Floor on the drift over the window that makes the gyro inconsistent (0.015 rad in "
+       "1.8 s: a bias error of 0.008 rad/s)."),
+    _p("ekf_gyro_check_sigma", 4.0, "-", 0.5, 100.0, "estimator",
+       "Gyro check threshold in sigmas of the drift the filter expects."),
+    _p("ekf_gyro_check_corr", 10.0, "-", 1.0, 1000.0, "estimator",
+       "Inflation of the averaged gravity-heading noise in the gyro check for its correlation "
+       "(tens of ms against 10 ms samples: 2-5; margin for manoeuvres)."),
     _p("ekf_baro_freeze_n", 25, "-", 2, 100000, "estimator",
        "This many identical consecutive dp samples flag the gauge as frozen (noise at the Pa "
        "level makes exact repeats rare)."),

@@ -1,25 +1,38 @@
 """The robot's state estimator: an extended Kalman filter on the wall plane.
 
-State x = [X, Y, psi, v, psi_dot, b_g, vy]: wall-frame position (m), heading (rad, X to
-body x, CCW), forward speed (m/s), yaw rate (rad/s), gyro bias (rad/s) and lateral
-(body y) speed (m/s).
+State x = [X, Y, psi, v, psi_dot, b_g, vy, slip, b_yaw] (NX = 9): wall-frame position (m),
+heading (rad, X to body x, CCW), forward ground speed (m/s), yaw rate (rad/s), gyro bias
+(rad/s), lateral speed beyond the sideslip model (m/s), track slip beyond its prior (-) and
+the IMU yaw's slow error (rad).
 
-vy earns its place: a skid-steered track turns about a shifted centre, vy = s0 psi_dot
-(paper-model.md section 3) with |s0| ~ 0.06-0.09 m on a wall, so on the 0.375 m circle
-at 0.075 m/s vy ~ 0.015 m/s, 20% of v. Left out, UWB (whose gain is ~1% per sample at
-50 Hz) lets the position lag by vy times a ~2 s time constant: ~3 cm. It is a first-
-order Gauss-Markov state (ekf_vy_sigma_mps, ekf_vy_tau_s) so it decays to 0 when
-nothing observes it (UWB blackout).
+Why these states (issue 3; measured in closed loop against sitl/plant.py, where FLCT
+manoeuvres far harder than a kinematic test): the 7-state filter had pose NEES 9.7 on
+paper_straight and 105 on paper_circle. Per state, the position error ran along track with
+a bias (the encoders read the track speed, 3-20% above the ground speed, with heading),
+vy's error was 3x its sigma on the circle, the heading was overconfident where the
+accelerometer carries manoeuvre accelerations, and the IMU yaw's slow error (fused as white
+noise) pulled the heading wherever gravity was weighted down.
+
+- slip: the encoders read z = (1 + i) v, i = ekf_slip_mean + ekf_slip_sin cos(gamma) sin(psi)
+  + slip (Wong's law: slip grows with the traction, gravity along the track in the sin term;
+  the plant gives i ~ 0.03 + 0.08 sin(psi) in a turn, ~0.005 on the line), the state a
+  Gauss-Markov process (ekf_slip_sigma, ekf_slip_tau_s). Observable from UWB while moving.
+- vy: a skid-steered track turns about a shifted centre, vy = s0 psi_dot. SideslipModel
+  gives s0 from the friction balance (companion/model.py s0_balance) at the gauge's
+  pressure; it explains 85-99% of vy's variance in closed loop. The state is the rest,
+  Gauss-Markov with a variance that grows with the turn (ekf_vy_sigma_mps floor, plus
+  ekf_vy_s0_sigma_m x psi_dot): an error in s0 matters only while turning.
+- b_yaw: the IMU yaw = psi + b_yaw + white noise (ekf_yaw_bias_sigma_rad, _tau_s).
 
 Process model (unicycle, constant speed and turn rate between steps, mid-point heading)
-    psi_m = psi + psi_dot dt / 2
-    X' = X + (v cos(psi_m) - vy sin(psi_m)) dt,  Y' = Y + (v sin(psi_m) + vy cos(psi_m)) dt
-    psi' = psi + psi_dot dt,  v' = v,  psi_dot' = psi_dot,  b_g' = b_g,  vy' = a vy
-    (a = exp(-dt / ekf_vy_tau_s))
+    vy_t = vy + vy_model(psi, v, psi_dot),  psi_m = psi + psi_dot dt / 2
+    X' = X + (v cos(psi_m) - vy_t sin(psi_m)) dt,  Y' = Y + (v sin(psi_m) + vy_t cos(psi_m)) dt
+    psi' = psi + psi_dot dt, v' = v, psi_dot' = psi_dot, b_g' = b_g,
+    vy' = a vy, slip' = a_s slip, b_yaw' = a_y b_yaw   (a = exp(-dt / tau) each)
 driven by white forward and yaw accelerations (ekf_q_accel_mps2, ekf_q_yaw_acc_rps2),
 a random walk of the bias (ekf_q_gyro_bias_rps_rts), a heading random walk for the
-heading references' slow errors (ekf_q_psi_rad_rts) and a small position noise
-(ekf_q_pos_mps).
+heading references' slow errors not carried as states (accelerometer bias: 2 mg is 0.12 deg;
+ekf_q_psi_rad_rts) and a small position noise (ekf_q_pos_mps).
 F = df/dx is analytic (``jacobian_f``, tested against finite differences).
 
 Measurements (each scalar or 2-D, Joseph-form update, P symmetrised after each):
@@ -27,36 +40,35 @@ Measurements (each scalar or 2-D, Joseph-form update, P symmetrised after each):
   the Mahalanobis distance y^T S^-1 y <= ekf_uwb_gate_chi2 (chi-square, 2 dof). If every
   sample is rejected for ekf_uwb_reset_s the position is reset to the UWB (PX4 does the
   same on an innovation-check timeout). Optional tag velocity z = R(psi) [v, vy].
-- IMU yaw z = psi, innovation wrapped to (-pi, pi], gated.
+- IMU yaw z = psi + b_yaw, innovation wrapped to (-pi, pi], gated.
 - Gyro z = psi_dot + b_g.
 - Heading from gravity: the accelerometer's in-plane specific force is
-  f = (a_x + g cos(gamma) sin psi, a_y + g cos(gamma) cos psi); with a_x ~ 0 and the
-  centripetal a_y = v psi_dot removed, psi = atan2(f_x, f_y - v psi_dot) with noise
-  ekf_acc_sigma_mps2 / (g cos gamma). It cannot work where g cos(gamma) vanishes
-  (near-horizontal surfaces: floor, ceiling): skipped when |cos gamma| < ekf_acc_min_cos,
-  and for samples whose in-plane magnitude is off g cos(gamma) by more than
-  ekf_acc_mag_tol (bumps, hard acceleration). There heading rests on the IMU yaw and gyro.
-- Encoders z = ekf_enc_scale * r (w1 + w2) / 2 = v. The slip factor is FIXED, not a
-  state: at the set-point pressure Wong's law gives at most ~7% slip (heading up) and it
-  changes sign with heading, so a random-walk state would lag every turn; it is
-  observable only from UWB while moving, which already corrects the position directly.
-  Its effect is modelled as noise (ekf_enc_slip_frac v) instead. MEASURED against
-  sitl/plant.py heading up at 2 rad/s (true slip 5.6%): the 50 Hz encoders pin v, so the
-  position lags 1.4 cm along track (RMSE 1.6 cm; 0.6 cm with ekf_enc_scale = 0.944).
-  A slip state (or a slip model from the track loads) is the next thing to earn its place. The track difference is not used for yaw rate
-  (skid steering: the kinematic yaw rate r(w2-w1)/B is far from the true one).
+  f = (a_x + g cos(gamma) sin psi, a_y + g cos(gamma) cos psi); with the rotating-frame
+  terms removed (a_x ~ -vy psi_dot, a_y ~ v psi_dot), psi = atan2(f_x, f_y). Its noise is
+  ekf_acc_sigma_mps2 plus ekf_acc_dist_gain x the running mean of (|f| - g cos gamma)^2: the
+  unmodelled acceleration seen in the magnitude stands for the part across gravity (in
+  closed loop on the circle it is 0.2-0.25 m/s^2 equivalent white, 5x the calm value).
+  It cannot work where g cos(gamma) vanishes (floor, ceiling): skipped when |cos gamma| <
+  ekf_acc_min_cos, and for samples whose in-plane magnitude is off g cos(gamma) by more than
+  ekf_acc_mag_tol. There heading rests on the IMU yaw and gyro.
+- Encoders z = ekf_enc_scale r (w1 + w2) / 2 = (1 + i(psi) + slip) v, noise ekf_enc_sigma_mps
+  plus ekf_enc_slip_frac v (the fast slip chatter). The track difference is not used for
+  yaw rate (skid steering: the kinematic yaw rate r(w2-w1)/B is far from the true one).
 
 Late measurements: the PX4 EKF2 / ArduPilot EKF3 design. Every measurement is buffered
 and the filter runs on a delayed horizon t_h = t - ekf_delay_s, fusing in time-stamp
 order; an output predictor then carries the horizon state to t by integrating the
-buffered gyro and encoder samples (mean only; P is propagated one step). Cost per tick
-is constant (no re-prediction burst when a UWB sample lands), and fused measurements
-meet the state at their own time. A measurement older than the horizon is fused at the
-horizon as if current ('late' in stats) or dropped beyond ekf_late_max_s.
+buffered gyro and encoder samples (speed = encoders / (1 + slip)). Its covariance is the
+horizon P propagated with the predictor's own inputs (heading error from the bias error and
+gyro noise, not from the filter's yaw-rate uncertainty and heading random walk, which made
+the output heading sigma 3x too large). A measurement older than the horizon is fused at
+the horizon as if current ('late' in stats) or dropped beyond ekf_late_max_s.
 
 Health: DEGRADED when UWB, IMU or encoders have not been fused for their timeout (at
-the horizon), OK again at the next fused sample; FAILED when the position or heading
-sigma exceeds ekf_fail_*.
+the horizon); 'heading' while the gravity heading's running NIS exceeds ekf_nis_warn;
+'gyro' while the gyro check (integrated gyro against the gravity heading over
+ekf_gyro_check_s, which also resets the bias) fails; 'baro' while the gauge is frozen. OK
+again when all clear; FAILED when the position or heading sigma exceeds ekf_fail_*.
 """
 
 from __future__ import annotations
@@ -288,6 +300,8 @@ class Estimator:
         self._gc = p.g * self._cg
         self._acc_ok = abs(self._cg) >= p.ekf_acc_min_cos
         self._acc_alpha = 1.0 - math.exp(-1.0 / (p.imu_rate_hz * p.ekf_acc_dist_tau_s))
+        self._nis_alpha = 1.0 - math.exp(-1.0 / (p.imu_rate_hz * p.ekf_nis_tau_s))
+        self._gc_nwin = max(2 * p.ekf_gyro_check_avg + 1, int(round(p.ekf_gyro_check_s * p.imu_rate_hz)))
         # slip prior i(psi) = ekf_slip_mean + ekf_slip_sin cos(gamma) sin(psi)
         self._slip_sin = p.ekf_slip_sin * self._cg
         self.ss = SideslipModel(p, p.ekf_vy_model_gain)
@@ -328,10 +342,17 @@ class Estimator:
         self._dp_repeat = 0
         self.baro_frozen = False
         self._acc_dev2 = 0.0
+        self.heading_nis = 1.0
+        self.gyro_fault = False
+        self._gc_t: float | None = None  # gyro check: last sample time, window state
+        self._gc_n = 0
+        self._gc_int = 0.0
+        self._gc_s0 = self._gc_s1 = self._gc_r = 0.0
+        self._gc_e0 = 0.0
         self.stats = {k: 0 for k in (
             "predict_steps", "uwb_fused", "uwb_rejected", "uwb_resets", "uwb_vel_fused",
             "uwb_vel_rejected", "yaw_fused", "yaw_rejected", "gyro_fused", "acc_fused",
-            "acc_rejected", "acc_skipped", "enc_fused", "late", "dropped_late", "dropped_overflow")}
+            "acc_rejected", "acc_skipped", "gyro_faults", "enc_fused", "late", "dropped_late", "dropped_overflow")}
 
     @property
     def x(self) -> np.ndarray:
@@ -483,8 +504,60 @@ class Estimator:
             return
         psi_a = math.atan2(fx, fy) if self._gc > 0 else math.atan2(-fx, -fy)
         ra = (p.ekf_acc_sigma_mps2 ** 2 + p.ekf_acc_dist_gain * self._acc_dev2) / (gc * gc)
-        ok, _ = ekf.fuse_scalar(_H_PSI, wrap(psi_a - ekf.x[IPSI]), ra, p.ekf_acc_gate_chi2)
+        ok, d2 = ekf.fuse_scalar(_H_PSI, wrap(psi_a - ekf.x[IPSI]), ra, p.ekf_acc_gate_chi2)
         st["acc_fused" if ok else "acc_rejected"] += 1
+        # heading consistency monitor: running mean of the normalised squared innovation
+        # (1 when the filter's heading agrees with gravity as its covariance says)
+        self.heading_nis += self._nis_alpha * (min(d2, 100.0) - self.heading_nis)
+        self._gyro_check(m.t_s, m.yaw_rate_rps, psi_a, ra)
+
+    def _gyro_check(self, t: float, rate: float, psi_a: float, ra: float) -> None:
+        """Gyro consistency check (windows of ekf_gyro_check_s): the heading integrated from
+        the bias-corrected gyro against the heading from gravity, each averaged over the
+        first and last ekf_gyro_check_avg samples of the window. A drift beyond
+        ekf_gyro_check_sigma of what the filter expects (its bias sigma over the window, the
+        gravity heading's noise averaged, x ekf_gyro_check_corr for its correlation) and
+        beyond ekf_gyro_check_rad is a bias the filter does not know (a step): health DEGRADED
+        ('gyro') until a window passes; the bias is reset by the drift rate and its covariance
+        opened by as much, so the filter follows in seconds instead of minutes."""
+        p = self.p
+        if self._gc_t is None:
+            self._gc_t = t
+            return
+        self._gc_int += (rate - self.ekf.x[IB]) * (t - self._gc_t)
+        self._gc_t = t
+        e = wrap(psi_a - self._gc_int - self._gc_e0)
+        n_win = self._gc_nwin
+        na = p.ekf_gyro_check_avg
+        k = self._gc_n
+        if k == 0:
+            self._gc_e0 = psi_a - self._gc_int
+            e = 0.0
+        if k < na:
+            self._gc_s0 += e
+            self._gc_r += ra
+        elif k >= n_win - na:
+            self._gc_s1 += e
+            self._gc_r += ra
+        self._gc_n = k + 1
+        if self._gc_n < n_win:
+            return
+        drift = (self._gc_s1 - self._gc_s0) / na
+        span = (n_win - na) / p.imu_rate_hz
+        var = self.ekf.P[IB, IB] * span * span + p.ekf_gyro_check_corr * self._gc_r / (na * na)
+        self._gc_r = 0.0
+        self.gyro_fault = abs(drift) > max(p.ekf_gyro_check_rad, p.ekf_gyro_check_sigma * math.sqrt(var))
+        if self.gyro_fault:
+            # the drift is a direct measurement of the bias error: reset the bias by it (as
+            # PX4 resets a state on an innovation-check failure) and open its covariance by
+            # as much, so the filter takes over from there
+            self.stats["gyro_faults"] += 1
+            db = -drift / span
+            self.ekf.x[IB] += db
+            self.ekf.x[IW] -= db
+            self.ekf.P[IB, IB] += db * db
+        self._gc_n = 0
+        self._gc_s0 = self._gc_s1 = 0.0
 
     def _enc_speed(self, m: EncoderMeasurement) -> float:
         """The track speed the encoders report (calibrated by ekf_enc_scale)."""
@@ -526,6 +599,12 @@ class Estimator:
             return Health.FAILED, ("covariance",)
         why = tuple(k for k, tmo in (("uwb", p.ekf_uwb_timeout_s), ("imu", p.ekf_imu_timeout_s),
                                      ("enc", p.ekf_enc_timeout_s)) if t - self._last[k] > tmo)
+        if self.heading_nis > p.ekf_nis_warn:
+            why += ("heading",)
+        if self.gyro_fault:
+            why += ("gyro",)
+        if self.baro_frozen:
+            why += ("baro",)
         return (Health.DEGRADED, why) if why else (Health.OK, ())
 
     def _output(self) -> None:

@@ -32,7 +32,7 @@ from companion.messages import (EncoderMeasurement, ImuMeasurement, PressureMeas
 from estimator.params import resolve
 
 FAULT_KINDS = ("uwb_blackout", "imu_blackout", "enc_blackout", "baro_blackout",
-               "gyro_bias_step", "baro_freeze")
+               "gyro_bias_step", "baro_freeze", "uwb_outlier_burst")
 
 
 @dataclass(frozen=True)
@@ -40,6 +40,8 @@ class Fault:
     """A scheduled fault: kind in FAULT_KINDS, from t_s for duration_s.
 
     gyro_bias_step adds ``value`` rad/s to the gyro bias at t_s (duration ignored).
+    uwb_outlier_burst moves every UWB sample by ``value`` m in one direction (a reflection
+    path: the same for the whole burst, drawn from the UWB stream's own generator).
     """
     kind: str
     t_s: float
@@ -108,6 +110,10 @@ class SensorSuite:
             sched.append(Fault("gyro_bias_step", p.imu_gyro_step_t_s, value=p.imu_gyro_step_rps))
         if p.baro_freeze_t_s >= 0.0:
             sched.append(Fault("baro_freeze", p.baro_freeze_t_s, p.baro_freeze_s))
+        if p.uwb_burst_t_s >= 0.0:
+            for k in range(p.uwb_burst_n):
+                sched.append(Fault("uwb_outlier_burst", p.uwb_burst_t_s + k * p.uwb_burst_every_s,
+                                   p.uwb_burst_s, p.uwb_burst_m))
         self.faults += tuple(sched)
         self._steps_done: set[int] = set()
 
@@ -123,6 +129,7 @@ class SensorSuite:
         self._t_prev: float | None = None
         # UWB
         self._uwb_spell_end = -math.inf
+        self._burst_dir: dict[int, float] = {}
         self.uwb_in_blackout = False
         # IMU: turn-on biases
         ri = self._r_imu
@@ -190,6 +197,12 @@ class SensorSuite:
             m = p.uwb_outlier_m * (1.0 + mag_u)
             x += m * math.cos(2 * math.pi * ang)
             y += m * math.sin(2 * math.pi * ang)
+        for i, f in enumerate(self.faults):
+            if f.kind == "uwb_outlier_burst" and f.active(t):
+                if i not in self._burst_dir:
+                    self._burst_dir[i] = 2 * math.pi * ang
+                x += f.value * math.cos(self._burst_dir[i])
+                y += f.value * math.sin(self._burst_dir[i])
         vx = vy = sig = float("nan")
         if p.uwb_vel_enable:
             c, s = math.cos(tr.psi_rad), math.sin(tr.psi_rad)
