@@ -1,0 +1,155 @@
+"""Mission files: QGroundControl .plan and QGC WPL 110 import/export, refusals naming the
+line or item, and the shipped plans (mission/plans/) as references inside the wall."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from companion.params import Params
+from mission import plan as mp
+from mission.items import (FRAME_GLOBAL, FRAME_LOCAL_ENU, MissionItem, WallMap, build_plan, change_speed,
+                           check_mission, circle_wall, has_home, renumber, waypoint_wall)
+from mission.reference import Pose
+
+PLANS = Path(__file__).resolve().parents[1] / "mission" / "plans"
+P = Params()
+HOME = (P.origin_lat_deg, P.origin_lon_deg, 0.0)
+
+
+def sample_plan() -> mp.PlanFile:
+    items = [change_speed(0, 0.07), waypoint_wall(0, 1.0, 1.5, P, hold_s=2.0),
+             circle_wall(0, 2.0, 2.0, 0.4, P, 1.5, ccw=False), waypoint_wall(0, 3.0, 1.25, P),
+             MissionItem(0, FRAME_LOCAL_ENU, 16, 0.0, 0.0, 0.0, math.nan, 25_000, 12_500, 0.0),
+             MissionItem(0, 2, 93, 3.0, -1.0, -1.0, -1.0, 0, 0, 0.0)]
+    return mp.PlanFile(renumber(items), HOME)
+
+
+def test_plan_round_trip():
+    pl = sample_plan()
+    text = mp.dumps_plan(pl)
+    doc = json.loads(text)
+    assert doc["fileType"] == "Plan" and doc["version"] == 1 and doc["mission"]["version"] == 2
+    assert doc["mission"]["items"][1]["params"][3] is None  # NaN is null, as QGC writes it
+    assert all(it["type"] == "SimpleItem" and len(it["params"]) == 7 for it in doc["mission"]["items"])
+    back = mp.loads_plan(text)
+    assert mp.same_items(back.items, pl.items)
+    assert back.home == pytest.approx(HOME)
+    assert mp.same_items(mp.loads_plan(mp.dumps_plan(back)).items, pl.items)
+
+
+def test_wpl_round_trip_home_is_line_0(tmp_path):
+    pl = sample_plan()
+    path = tmp_path / "m.txt"
+    mp.save(pl, path)
+    lines = path.read_text().splitlines()
+    assert lines[0] == "QGC WPL 110"
+    f = lines[1].split("\t")
+    assert f[0] == "0" and f[2] == str(FRAME_GLOBAL) and f[3] == "16"
+    assert float(f[8]) == pytest.approx(HOME[0]) and float(f[9]) == pytest.approx(HOME[1])
+    assert len(lines) == 2 + len(pl.items)
+    back = mp.load(path)
+    assert mp.same_items(back.items, pl.items)
+    assert back.home == pytest.approx(HOME)
+    # vehicle items carry home as item 0 for the ArduPilot convention, as MAVProxy uploads
+    vi = mp.vehicle_items(back, home_item=True)
+    assert has_home(vi, True) and len(vi) == len(pl.items) + 1
+    assert mp.same_items(mp.from_vehicle_items(vi, True).items, pl.items)
+    # .plan -> WPL -> .plan
+    p2 = tmp_path / "m.plan"
+    mp.save(back, p2)
+    assert mp.same_items(mp.load(p2).items, pl.items)
+
+
+def test_mavproxy_style_wpl_reads():
+    text = ("QGC WPL 110\n"
+            "0\t1\t0\t16\t0.000000\t0.000000\t0.000000\t0.000000\t47.397742\t8.545594\t0.000000\t1\n"
+            "1\t0\t3\t16\t0.000000\t0.000000\t0.000000\t0.000000\t47.39775100\t8.54560730\t0.000000\t1\n")
+    pl = mp.loads_wpl(text)
+    assert pl.home == pytest.approx(HOME) and len(pl.items) == 1
+    x, y = WallMap.from_params(P).latlon_to_wall(pl.items[0].x / 1e7, pl.items[0].y / 1e7)
+    assert (x, y) == pytest.approx((1.0, 1.0), abs=0.02)
+
+
+@pytest.mark.parametrize("text, where", [
+    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.3\t8.5\t0\t1\n1\t0\t3\t16\t0\t0\t0\n", "line 3"),
+    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.3\t8.5\t0\t1\n2\t0\t3\t16\t0\t0\t0\t0\t47.3\t8.5\t0\t1\n", "line 3"),
+    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.3\t8.5\t0\t1\n1\t0\t3\t16\t0\t0\t0\t0\t147.3\t8.5\t0\t1\n", "line 3"),
+    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.3\tabc\t0\t1\n", "line 2"),
+    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.3\tnan\t0\t1\n", "line 2"),
+    ("QGC WPL 120\n", "line 1"),
+    ("hello\n", "line 1"),
+])
+def test_malformed_wpl_refused_naming_the_line(text, where):
+    with pytest.raises(mp.PlanError, match=where):
+        mp.loads_wpl(text, "f.txt")
+
+
+def _plan_doc():
+    return json.loads(mp.dumps_plan(sample_plan()))
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda d: d.__setitem__("fileType", "Mission"), "fileType"),
+    (lambda d: d["mission"].__setitem__("version", 1), "mission version"),
+    (lambda d: d["mission"]["items"][1].__setitem__("params", [0, 0, 0]), "mission item 1"),
+    (lambda d: d["mission"]["items"][2]["params"].__setitem__(4, 95.0), "mission item 2: latitude"),
+    (lambda d: d["mission"]["items"][3]["params"].__setitem__(5, "east"), "mission item 3"),
+    (lambda d: d["mission"]["items"][3]["params"].__setitem__(4, None), "mission item 3: position"),
+    (lambda d: d["mission"]["items"][0].__setitem__("type", "ComplexItem"), "mission item 0: ComplexItem"),
+    (lambda d: d["mission"]["items"][4].pop("command"), "mission item 4: missing 'command'"),
+    (lambda d: d["mission"].__setitem__("plannedHomePosition", [1, 2]), "plannedHomePosition"),
+])
+def test_malformed_plan_refused_naming_the_item(edit, match):
+    d = _plan_doc()
+    edit(d)
+    with pytest.raises(mp.PlanError, match=match):
+        mp.loads_plan(json.dumps(d), "x.plan")
+    with pytest.raises(mp.PlanError, match="line 1"):
+        mp.loads_plan("{ not json", "x.plan")
+
+
+def test_fence_and_rally_ignored_with_a_warning():
+    d = _plan_doc()
+    d["rallyPoints"]["points"] = [[47.0, 8.0, 10.0]]
+    assert "rallyPoints ignored" in mp.loads_plan(json.dumps(d)).warnings[0]
+
+
+@pytest.mark.parametrize("path", sorted(PLANS.glob("*.plan")), ids=lambda p: p.stem)
+def test_shipped_plan_becomes_a_reference_inside_the_wall(path):
+    pl = mp.load(path)
+    assert pl.home == pytest.approx(HOME)
+    for home_item in (True, False):  # ArduPilot convention (home item 0) or not (PX4)
+        items = mp.vehicle_items(pl, home_item)
+        check_mission(items, P, home_item)
+        plan = build_plan(items, Pose(1.0, 1.0, math.pi / 2), P, home_item=home_item)
+        traj = plan.trajectory
+        assert traj.duration_s > 10.0
+        m = P.wall_margin_m
+        for t in np.arange(0.0, traj.duration_s, 0.5):
+            r = traj.at(t)
+            assert P.wall_x_min_m + m - 1e-6 <= r.x_m <= P.wall_x_max_m - m + 1e-6
+            assert P.wall_y_min_m + m - 1e-6 <= r.y_m <= P.wall_y_max_m - m + 1e-6
+    assert len(list(PLANS.glob("*.plan"))) >= 4
+
+
+def test_paper_straight_plan_speed_and_length():
+    pl = mp.load(PLANS / "paper_straight.plan")
+    plan = build_plan(mp.vehicle_items(pl, True), Pose(1.0, 1.0, math.pi / 2), P, home_item=True)
+    r = plan.trajectory.at(5.0)
+    assert r.v_mps == pytest.approx(0.055)
+    assert plan.trajectory.length_m() == pytest.approx(1.65, abs=0.01)
+
+
+def test_paper_circle_plan_radius():
+    pl = mp.load(PLANS / "paper_circle.plan")
+    plan = build_plan(mp.vehicle_items(pl, True), Pose(1.0, 1.0, math.pi / 2), P, home_item=True)
+    tr = plan.trajectory
+    pts = [tr.at(t) for t in np.linspace(tr.duration_s - 31.0, tr.duration_s - 0.5, 30)]
+    d = [math.hypot(r.x_m - 1.575, r.y_m - 1.0) for r in pts]
+    assert d == pytest.approx([0.375] * len(d), abs=0.01)
+    assert pts[10].v_mps == pytest.approx(0.075)
