@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -96,12 +97,21 @@ def _int_field(v, where: str, name: str, lo: int, hi: int) -> int:
     return int(v)
 
 
-def same_items(a: list[MissionItem], b: list[MissionItem]) -> bool:
-    """Item lists equal field by field, NaN equal to NaN (dataclass == says NaN != NaN)."""
+def _f32(v: float) -> float:
+    return struct.unpack("<f", struct.pack("<f", v))[0]
+
+
+def same_items(a: list[MissionItem], b: list[MissionItem], *, wire: bool = False) -> bool:
+    """Item lists equal field by field, NaN equal to NaN (dataclass == says NaN != NaN).
+
+    ``wire``: compare params and z as the float32 that MISSION_ITEM_INT carries.
+    """
     def key(it: MissionItem):
+        fl = [it.param1, it.param2, it.param3, it.param4, it.z]
+        if wire:
+            fl = [_f32(v) for v in fl]
         return tuple("nan" if isinstance(v, float) and math.isnan(v) else v
-                     for v in (it.seq, it.frame, it.command, it.param1, it.param2, it.param3,
-                               it.param4, it.x, it.y, it.z, it.autocontinue))
+                     for v in [it.seq, it.frame, it.command, *fl, it.x, it.y, it.autocontinue])
     return len(a) == len(b) and all(key(x) == key(y) for x, y in zip(a, b))
 
 

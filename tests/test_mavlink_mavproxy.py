@@ -1,0 +1,168 @@
+"""MAVProxy 1.8.75 as the ground station: a subprocess on loopback, commands fed on its
+stdin (interactive shell reading a pipe), assertions on the vehicle's side.
+
+MAVProxy connects with --master=udpout:127.0.0.1:PORT to the companion listening there,
+tries MAVFTP for the parameters (NAKed: it falls back to PARAM_REQUEST_LIST at once),
+``wp load`` uploads the WPL file with its home line as item 0, ``arm throttle`` sends
+COMPONENT_ARM_DISARM and ``mode AUTO`` DO_SET_MODE(1, 10) from the Rover mode table.
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from companion.mavlink.params_protocol import EXPOSED
+from mavlink_support import running_companion
+from mission import plan as mp
+
+PLANS = Path(__file__).resolve().parents[1] / "mission" / "plans"
+
+
+def _mavproxy() -> list[str] | None:
+    exe = Path(sys.executable).with_name("mavproxy.py")
+    if exe.exists():
+        return [sys.executable, str(exe)]
+    found = shutil.which("mavproxy.py")
+    return [sys.executable, found] if found else None
+
+
+class MavProxy:
+    def __init__(self, port: int, cwd: Path):
+        cmd = _mavproxy()
+        if cmd is None:
+            pytest.skip("mavproxy.py is not installed (pip install MAVProxy)")
+        env = dict(os.environ, PYTHONUNBUFFERED="1", MAVLINK20="1")
+        self.proc = subprocess.Popen(
+            cmd + [f"--master=udpout:127.0.0.1:{port}", "--no-state", "--mav20",
+                   "--default-modules=wp,mode,arm,cmdlong,misc,param"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            cwd=cwd, env=env, bufsize=1)
+        self.lines: list[str] = []
+        self._q: queue.Queue[str] = queue.Queue()
+        threading.Thread(target=self._reader, daemon=True).start()
+
+    def _reader(self):
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip("\n"))
+            self._q.put(line)
+
+    def send(self, text: str) -> None:
+        self.proc.stdin.write(text + "\n")
+        self.proc.stdin.flush()
+
+    def expect(self, needle: str, timeout: float) -> float:
+        """Wait for an output line containing needle; return the seconds it took."""
+        t0 = time.monotonic()
+        if any(needle in line for line in self.lines):
+            return 0.0
+        while time.monotonic() - t0 < timeout:
+            try:
+                line = self._q.get(timeout=0.1)
+            except queue.Empty:
+                if self.proc.poll() is not None:
+                    break
+                continue
+            if needle in line:
+                return time.monotonic() - t0
+        raise AssertionError(f"MAVProxy did not print {needle!r} in {timeout} s; output:\n"
+                             + "\n".join(self.lines[-40:]))
+
+    def close(self):
+        try:
+            if self.proc.poll() is None:
+                self.send("exit")
+                self.proc.wait(3)
+        except Exception:
+            pass
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(3)
+
+
+def wait_for(cond, timeout: float) -> float:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if cond():
+            return time.monotonic() - t0
+        time.sleep(0.02)
+    raise AssertionError("condition not reached")
+
+
+@pytest.fixture
+def mavproxy_vehicle(tmp_path):
+    with running_companion(speedup=10) as (app, port):
+        mpx = MavProxy(port, tmp_path)
+        try:
+            try:
+                mpx.expect("Detected vehicle 1:1", 15.0)
+            except AssertionError:
+                if mpx.proc.poll() is not None and not any("online system" in x for x in mpx.lines):
+                    pytest.skip("mavproxy could not start here: " + " | ".join(mpx.lines[-5:]))
+                raise
+            yield app, mpx
+        finally:
+            mpx.close()
+
+
+def test_wp_load_list_arm_mode_auto(mavproxy_vehicle, tmp_path):
+    app, mpx = mavproxy_vehicle
+    wpl = tmp_path / "straight.txt"
+    plan = mp.load(PLANS / "paper_straight.plan")
+    mp.save(plan, wpl)
+    expected = mp.vehicle_items(mp.load(wpl), home_item=True)
+
+    # The parameters come through PARAM_REQUEST_LIST after the MAVFTP NAK, not after ~11 s.
+    t_params = mpx.expect(f"Received {len(EXPOSED)} parameters", 8.0)
+
+    mpx.send(f"wp load {wpl}")
+    mpx.expect("Got MISSION_ACK: TYPE_MISSION: ACCEPTED", 5.0)
+    wait_for(lambda: len(app.items) == len(expected), 2.0)
+    assert mp.same_items(app.items, expected, wire=True), (app.items, expected)
+    assert app.items[0].frame == 0 and app._home  # the WPL home line is item 0, not driven
+
+    mpx.send("wp list")
+    mpx.expect(f"Requesting {len(expected)} waypoints", 3.0)
+    n0 = len(mpx.lines)
+    # one printed line per item: "<command> <frame> <lat> <lon> ..."
+    wait_for(lambda: sum(1 for x in mpx.lines[n0:] if x.startswith(("16 ", "178 "))) >= len(expected), 3.0)
+
+    mpx.send("arm throttle")
+    mpx.expect("COMPONENT_ARM_DISARM: ACCEPTED", 3.0)
+    assert app.armed
+
+    mpx.send("mode AUTO")
+    mpx.expect("DO_SET_MODE: ACCEPTED", 3.0)
+    wait_for(lambda: app.mode.name == "AUTO" and app.plan is not None, 2.0)
+    mpx.expect("AUTO>", 3.0)  # the prompt follows the heartbeat's mode: MAVProxy reads AUTO
+    assert app.plan.first == 1  # driving from the first item after home
+    # progress reaches MAVProxy (MISSION_CURRENT / MISSION_ITEM_REACHED)
+    mpx.expect("waypoint 2", 5.0)
+    print(f"MAVProxy parameters received {t_params:.2f} s after connect")
+
+
+def test_wpl_with_bad_item_refused_and_mission_kept(mavproxy_vehicle, tmp_path):
+    app, mpx = mavproxy_vehicle
+    good = tmp_path / "good.txt"
+    mp.save(mp.load(PLANS / "paper_circle.plan"), good)
+    mpx.send(f"wp load {good}")
+    mpx.expect("TYPE_MISSION: ACCEPTED", 5.0)
+    wait_for(lambda: len(app.items) == 3, 2.0)
+    kept = list(app.items)
+    # a waypoint 50 m east of the origin: off the 10 m wall
+    bad = tmp_path / "bad.txt"
+    lines = good.read_text().splitlines()
+    lines.append("3\t0\t3\t16\t0\t0\t0\t0\t47.39774200\t8.54625700\t0\t1")
+    bad.write_text("\n".join(lines) + "\n")
+    mpx.send(f"wp load {bad}")
+    mpx.expect("outside the wall", 5.0)
+    time.sleep(0.3)
+    assert mp.same_items(app.items, kept, wire=True)
