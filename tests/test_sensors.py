@@ -119,6 +119,25 @@ def test_uwb_blackout_scheduled_by_param_and_fault():
         Fault("uwb_blakout", 1.0)
 
 
+def test_uwb_outlier_bursts_one_direction_per_burst():
+    tr = Truth(psi_dot_rps=0.0)
+    _, out = run(12.0, dt=0.01, truth=tr, uwb_outlier_prob=0.0, uwb_burst_t_s=2.0, uwb_burst_s=1.0,
+                 uwb_burst_m=0.5, uwb_burst_n=3, uwb_burst_every_s=3.0)
+    uwb = of(out, UwbMeasurement)
+    t = np.array([m.t_s for m in uwb])
+    d = np.array([(m.x_m - tr.x_m, m.y_m - tr.y_m) for m in uwb])
+    r = np.hypot(d[:, 0], d[:, 1])
+    dirs = []
+    for a in (2.0, 5.0, 8.0):
+        inb = (t >= a) & (t < a + 1.0)
+        assert inb.sum() > 40 and np.all(np.abs(r[inb] - 0.5) < 0.25)
+        u = d[inb] / r[inb, None]
+        assert np.hypot(*u.mean(axis=0)) > 0.95  # one direction within a burst
+        dirs.append(np.arctan2(u[:, 1].mean(), u[:, 0].mean()))
+    assert np.ptp(np.unwrap(dirs)) > 0.1  # drawn afresh for each burst
+    assert np.all(r[(t < 2.0) | ((t >= 3.0) & (t < 5.0)) | (t >= 9.0)] < 0.3)
+
+
 def test_random_blackout_spells():
     s, out = run(200.0, dt=0.02, uwb_blackout_rate_hz=0.05, uwb_blackout_mean_s=2.0, uwb_dropout_prob=0.0)
     ts = np.array([m.t_s for m in of(out, UwbMeasurement)])
