@@ -151,6 +151,10 @@ SPECS: tuple[ParamSpec, ...] = (
        "|ey| at which the lateral error is fully 'big' (NB/PB). Chosen: the paper's 0.2 m offset."),
     _p("fuzzy_epsi_range_deg", 30.0, "deg", 0.1, 180.0, "control",
        "|e_psi| at which the heading error is fully 'big'. Chosen."),
+    _p("sideslip_learning", "auto", "-", None, None, "control",
+       "Correct the drivable reference's model s0 from the estimate's vy (companion/trajectory.py): "
+       "'auto' only where vy is measured independently of the sideslip model (the truth in SITL; "
+       "the EKF's vy comes from that model), 'on', 'off'.", ("auto", "on", "off")),
     _p("twist_Kfb", 0.5, "-", 0.0, 100.0, "control",
        "Proportional twist-error feedback on the track speed targets (beyond the paper, see "
        "companion/trajectory.py). 0 = the paper's FLCT."),

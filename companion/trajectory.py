@@ -50,8 +50,15 @@ class DrivableReference:
     SMOOTH_DEG = 12
     S0_GAIN = 0.1  # per call: a 0.1 s low-pass on the model's s0 error at 100 Hz
 
-    def __init__(self, model: RobotModel) -> None:
+    def __init__(self, model: RobotModel, vy_is_measured: bool = False) -> None:
+        """vy_is_measured: the estimate's vy is an independent measurement of the sideslip
+        (the truth in SITL, or an estimator that observes it). With parameter
+        sideslip_learning = 'auto' the model's s0 is corrected from vy only then: the EKF's
+        vy is itself drawn from the sideslip model, and learning from it is circular (it
+        took FLCT on the estimate from 6 mm to 37 mm lateral RMS on the paper's circle)."""
         self.model = model
+        mode = model.p.sideslip_learning
+        self.learn = mode == "on" or (mode == "auto" and vy_is_measured)
         self._tables: dict[tuple[float, float], list[float]] = {}
         self._params_key = tuple(model.p.as_dict().items())
         self._s0_bias = 0.0  # learnt error of the model's s0 (m), measured minus model
@@ -95,7 +102,7 @@ class DrivableReference:
         a = u - k
         offset = tab[k] + a * (tab[k + 1] - tab[k])
         slope = (tab[k + 1] - tab[k]) * n / (2.0 * math.pi)  # d(offset)/d(course)
-        if est is not None and abs(est.psi_dot_rps) > 0.25 * abs(ref.psi_dot_rps):
+        if self.learn and est is not None and abs(est.psi_dot_rps) > 0.25 * abs(ref.psi_dot_rps):
             # The model's sideslip misses the coupling of traction and lateral friction in a
             # skid turn (a few degrees where the tracks brake or pull hard). Measure the
             # centre-of-rotation shift s0 = vy / psi_dot and learn the model's error in it

@@ -72,7 +72,7 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
     sp0 = min(sp0, 0.99 * p.fan_k_pa_per_rpm2 * p.fan_max_rpm ** 2 / (1.0 + p.leak_amp))
     plant = Plant.steady(p, sp0, init.x_m, init.y_m, init.psi_rad)
     traj = scenario.trajectory
-    drivable = DrivableReference(model)
+    drivable = DrivableReference(model, vy_is_measured=p.estimator == "truth")
 
     # What the controllers see: the truth, or the estimator fed by the sensor models.
     use_ekf = p.estimator == "ekf"

@@ -139,11 +139,9 @@ def test_flct_on_the_estimate_tracks_the_line_within_2_cm_and_beats_pid():
     assert flct["lateral_rms_tail_m"] < pid["lateral_rms_tail_m"]
 
 
-@pytest.mark.xfail(reason="FLCT on the estimate leaves the circle by 3-4 cm (PID 2-5 cm): the "
-                          "DrivableReference's s0 learning reacts to the robot's own jitter "
-                          "(with estimate=None there it is 0.8 cm); see the issue 3 report",
-                   strict=False)
 def test_flct_on_the_estimate_tracks_the_circle_within_2_cm():
+    # sideslip_learning = 'auto' does not learn s0 from the EKF's vy (drawn from the same
+    # sideslip model): learning from it left the circle by 3-4 cm.
     assert run_cached("paper_circle")["lateral_rms_tail_m"] <= 0.02
 
 
