@@ -560,7 +560,8 @@ def section_suction(quick: bool) -> list[str]:
 def section_others(quick: bool) -> list[str]:
     from sitl import scenario
 
-    others = [n for n in scenario.shipped() if n not in PAPER_SCENARIOS]
+    # fault_* scenarios exercise the estimator (estimator = ekf); this report runs on the truth
+    others = [n for n in scenario.shipped() if n not in PAPER_SCENARIOS and not n.startswith("fault_")]
     if quick:
         others = others[:1]
     rows = []
