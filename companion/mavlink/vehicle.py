@@ -223,7 +223,10 @@ class MavlinkVehicle:
             return  # our own echo
         if t == "HEARTBEAT":
             if m.type == MAV_TYPE_GCS:
+                first = self.gcs_last_heartbeat is None
                 self.gcs_last_heartbeat = now
+                if first:  # a listening vehicle (udpin) answers its first GCS at once
+                    self.heartbeat()
             return
         if not self._for_us(m):
             self.stats["ignored"] += 1
