@@ -1,0 +1,175 @@
+"""SITL as its own process (sitl/sitl_process.py) and the companion's side of the boundary
+(companion/hw_hil.py): lockstep metrics against the in-process runner, speed, defined ends."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+from mcap.reader import make_reader
+
+from companion.hw_hil import HilHardware, decode_record
+from companion.mavlink import modes
+from companion.params import Params
+from sitl.lockstep_check import COMPARED, compare, run_lockstep, start_sitl
+from sitl.runner import run
+from sitl.scenario import load
+from sitl.sitl_process import encode_record, mavlink
+
+
+@pytest.fixture
+def procs():
+    started: list[subprocess.Popen] = []
+    yield started
+    for p in started:  # teardown: whatever a test left running
+        if p.poll() is None:
+            p.kill()
+        p.wait(5)
+
+
+def _sitl(procs, scenario="paper_straight", sets=(), **kw):
+    proc, port = start_sitl(scenario, list(sets), **kw)
+    procs.append(proc)
+    return proc, port
+
+
+def _log_summary(path):
+    with open(path, "rb") as f:
+        r = make_reader(f)
+        msgs = [(ch.topic, m.log_time, m.data) for _s, ch, m in r.iter_messages()]
+    events = [json.loads(d)["message"] for t, _lt, d in msgs if t == "/events"]
+    return msgs, events
+
+
+def test_wire_codec_round_trip():
+    from companion.messages import EncoderMeasurement, ImuMeasurement, PressureMeasurement, UwbMeasurement
+    mav, rx = mavlink.MAVLink(None), mavlink.MAVLink(None)
+    recs = [ImuMeasurement(1.23, -2.5, 0.125, 0.5, 9.75, -1.0), PressureMeasurement(0.5, 1234.5),
+            UwbMeasurement(2.0, 1.5, -0.25, sigma_m=0.1), EncoderMeasurement(3.01, 1.0 / 3.0, -2.0)]
+    for r in recs:
+        (m,) = [rx.parse_buffer(x.pack(mav))[0] for x in encode_record(r)][:1]
+        d = decode_record(m)
+        assert type(d) is type(r) and d.t_s == r.t_s
+        for f in r.__slots__:
+            a, b = getattr(r, f), getattr(d, f)
+            assert (math.isnan(a) and math.isnan(b)) or a == pytest.approx(b, rel=1e-6, abs=1e-6), f
+    assert decode_record(rx.parse_buffer(encode_record(recs[3])[0].pack(mav))[0]).omega1_rps == 1.0 / 3.0
+
+
+def test_lockstep_truth_mode_matches_in_process_and_runs_20x(procs):
+    scn = load("paper_straight")
+    sets = ["estimator=truth"]
+    p = scn.make_params().with_assignments(sets)
+    ref = run(scn, p, keep_series=False).metrics
+    proc, port = _sitl(procs, sets=sets)
+    got = run_lockstep(scn, p, port)
+    assert proc.wait(10) == 0  # the goodbye ends the simulator at once
+    assert not got["lost"] and got["ticks"] == 3000
+    assert compare(ref, got) < 1e-6, {k: (ref[k], got[k]) for k in COMPARED}
+    assert got["speedup"] >= 20.0, got["speedup"]
+
+
+def test_lockstep_ekf_matches_in_process_within_float32_rounding(procs):
+    """With the estimator in the loop, float32 on the wire moves the metrics by ~0.5 %: the
+    in-process runner moves by as much when only its sensor records pass through the wire's
+    codec (measured here), so that is the rounding, not a different code path."""
+    scn = load("paper_straight")
+    sets = ["estimator=ekf"]
+    p = scn.make_params().with_assignments(sets)
+    ref = run(scn, p, keep_series=False).metrics
+    proc, port = _sitl(procs, sets=sets)
+    got = run_lockstep(scn, p, port)
+    assert proc.wait(10) == 0
+    assert not got["lost"] and got["ticks"] == 3000
+    for k in ("lateral_rms_m", "heading_rms_deg", "lateral_max_m", "lateral_rms_tail_m", "heading_rms_tail_deg"):
+        assert got[k] == pytest.approx(ref[k], rel=0.02), k
+    for k in ("settling_time_s", "overshoot_m"):
+        assert (got[k] is None) == (ref[k] is None), k
+    if ref["settling_time_s"] is not None:
+        assert got["settling_time_s"] == pytest.approx(ref["settling_time_s"], abs=0.2)
+
+
+def test_same_seed_same_log(procs, tmp_path):
+    scn = dataclasses.replace(load("paper_straight"), duration_s=2.0)
+    sets = ["estimator=ekf", "seed=5"]
+    p = scn.make_params().with_assignments(sets)
+    logs = []
+    for k in range(2):
+        path = tmp_path / f"run{k}.mcap"
+        proc, port = _sitl(procs, sets=sets, log=str(path), extra=["--duration", "2"])
+        run_lockstep(scn, p, port)
+        assert proc.wait(10) == 0
+        logs.append(_log_summary(path)[0])
+    assert len(logs[0]) > 100 and logs[0] == logs[1]
+
+
+def test_sitl_stops_and_closes_its_log_when_the_companion_is_killed(procs, tmp_path):
+    path = tmp_path / "killed.mcap"
+    proc, port = _sitl(procs, log=str(path), timeout_s=0.5, speedup="1")
+    companion = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+        from companion.hw_hil import HilHardware
+        from companion.messages import TrackCommand
+        from companion.params import Params
+        hw = HilHardware(Params(), ("127.0.0.1", {port}))
+        print("connected", flush=True)
+        for _ in range(100000):
+            hw.read(); hw.write(TrackCommand(0.0, 0.5, 0.5), 20000.0); hw.step(0.01)
+        """)], stdout=subprocess.PIPE, text=True)
+    procs.append(companion)
+    assert companion.stdout.readline().strip() == "connected"
+    time.sleep(0.5)  # real time (speedup 1): about 50 steps
+    companion.send_signal(signal.SIGKILL)
+    companion.wait(5)
+    t0 = time.monotonic()
+    assert proc.wait(5) == 0
+    assert time.monotonic() - t0 < 2.0  # the 0.5 s silence timeout, not a hang
+    msgs, events = _log_summary(path)  # a complete file: the reader needs its summary
+    assert any(t == "/truth" for t, _lt, _d in msgs)
+    assert events[-1] == "run end: companion silent for 0.5 s"
+
+
+def test_sitl_without_a_companion_exits(procs):
+    proc = subprocess.Popen([sys.executable, "-m", "sitl.sitl_process", "--port", "0",
+                             "--connect-timeout", "0.5"], stderr=subprocess.DEVNULL)
+    procs.append(proc)
+    assert proc.wait(20) == 3
+
+
+def test_companion_without_sitl_goes_to_its_estimator_failsafe(procs):
+    from companion.app import Companion
+    from companion.mavlink.params_protocol import ParamStore
+    from mavlink_support import free_udp_port
+    from mission.items import home_item, waypoint_wall
+    proc, port = _sitl(procs, scenario=None, sets=["estimator=truth"])  # at (1, 1), heading up
+    store = ParamStore(Params(estimator="truth"), None)
+    hw = HilHardware(store.params, ("127.0.0.1", port), lost_after_s=0.3)
+    app = Companion(store, hw, f"udpin:127.0.0.1:{free_udp_port()}")
+    try:
+        p = app.params
+        app.vehicle.mission._store([home_item(p), waypoint_wall(1, hw.truth.x_m, hw.truth.y_m + 1.0, p)])
+        assert app.set_mode(modes.AUTO) is None and app.arm(True, False) is None
+        for _ in range(100):
+            app.tick()
+        assert app.mode is modes.AUTO and not hw.lost and hw.truth.t_s == pytest.approx(1.0)
+        proc.kill()
+        proc.wait(5)
+        t_kill = hw.now()
+        for _ in range(int(2.0 * p.ctrl_rate_hz)):  # bounded: 2 s of hardware time
+            app.tick()
+            if app.mode is modes.HOLD:
+                break
+        assert hw.lost
+        assert app.mode is modes.HOLD and "ekf" in [f.name for f in app.failsafes.active]
+        assert hw.now() - t_kill == pytest.approx(p.fs_persist_s, abs=0.05)
+        assert app.hw.cmd[0] == 0.0 and app.hw.cmd[1] == 0.0  # tracks stopped, fan still commanded
+        assert app.hw.cmd[2] > 0.0
+    finally:
+        app.close()
+        hw.close()
