@@ -2,9 +2,10 @@
 
     python bench/bench_closed_loop.py [SCENARIO ...] [--repeat N]
 
-Goal (issue 2): at least 100x real time on one core. Prints the speed-up with logging on
-and off, and a profile split (plant kernel, controllers, logging) measured by timing
-each part of the loop separately.
+Goal (issue 2): at least 100x real time on one core with the controllers on the true
+state. Prints the speed-up with logging on and off, on the truth and on the EKF (sensor
+models + estimator), and a split of one control tick measured by timing each part of the
+loop separately.
 """
 
 from __future__ import annotations
@@ -26,9 +27,9 @@ from sitl.plant import Plant  # noqa: E402
 from sitl.runner import run, truth_estimate  # noqa: E402
 
 
-def speed(name: str, controller: str, log: bool, repeat: int) -> tuple[float, float]:
+def speed(name: str, controller: str, log: bool, repeat: int, estimator: str = "truth") -> tuple[float, float]:
     scn = scenario.load(name)
-    p = scn.make_params().replace(controller=controller)
+    p = scn.make_params().replace(controller=controller, estimator=estimator)
     speeds = []
     with tempfile.TemporaryDirectory() as d:
         for _ in range(repeat):
@@ -40,7 +41,7 @@ def speed(name: str, controller: str, log: bool, repeat: int) -> tuple[float, fl
 def split(name: str) -> dict[str, float]:
     """Microseconds per control tick spent in each part (FLCT, no log)."""
     scn = scenario.load(name)
-    p = scn.make_params()
+    p = scn.make_params().replace(estimator="truth")
     model = RobotModel(p)
     ctrl, suc = make_controller(p, model), SuctionController(p, model)
     plant = Plant.steady(p, suc.setpoint(scn.initial.psi_rad)[0], scn.initial.x_m, scn.initial.y_m,
@@ -68,12 +69,13 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=5)
     a = ap.parse_args()
     run(scenario.load("paper_straight"), keep_series=False)  # numba compile / cache load
-    print(f"{'scenario':20s} {'ctrl':5s} {'log':4s} {'median x':>9s} {'best x':>8s}")
+    print(f"{'scenario':20s} {'ctrl':5s} {'est':6s} {'log':4s} {'median x':>9s} {'best x':>8s}")
     for name in a.scenarios:
         for ctrl in ("flct", "pid"):
-            for log in (True, False):
-                med, best = speed(name, ctrl, log, a.repeat)
-                print(f"{name:20s} {ctrl:5s} {'on' if log else 'off':4s} {med:9.0f} {best:8.0f}")
+            for est in ("truth", "ekf"):
+                for log in (True, False):
+                    med, best = speed(name, ctrl, log, a.repeat, est)
+                    print(f"{name:20s} {ctrl:5s} {est:6s} {'on' if log else 'off':4s} {med:9.0f} {best:8.0f}")
     print("\nper control tick (us), paper_circle, FLCT, no log:")
     for k, v in split("paper_circle").items():
         print(f"  {k:12s} {v:7.1f}")

@@ -40,7 +40,8 @@ def evaluate(args):
     out, score = {}, 0.0
     for name, lim in LIMITS.items():
         s = scenario.load(name)
-        m = run(s, s.make_params().replace(controller=controller, **cfg), keep_series=False).metrics
+        p = s.make_params().replace(controller=controller, estimator="truth", **cfg)
+        m = run(s, p, keep_series=False).metrics
         out[name] = (m["settling_time_s"], m["lateral_rms_m"], m["completed"])
         st, rms, ok = out[name]
         score += 10.0 if (st is None or not ok) else st / lim + rms / 0.005

@@ -210,7 +210,7 @@ SPECS: tuple[ParamSpec, ...] = (
     _p("log_rate_hz", 50.0, "Hz", 1.0, 1000.0, "sim",
        "Rate of the numeric series in a run's MCAP log (events are logged when they happen). "
        "Chosen: 50 Hz resolves the sprocket loop's 50 ms lag; logging costs time per message."),
-    _p("estimator", "truth", "-", None, None, "sim",
+    _p("estimator", "ekf", "-", None, None, "sim",
        "What the controllers see: 'ekf' the estimator fed by the sensor models, 'truth' the "
        "plant's true state (for comparison).", ("truth", "ekf")),
     # --- MAVLink vehicle endpoint (companion/mavlink/) ----------------------------------

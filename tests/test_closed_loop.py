@@ -11,8 +11,9 @@ from sitl.runner import run
 
 
 def metrics(name, **over):
+    """Issue 2's targets hold for controllers that see the true state."""
     s = scenario.load(name)
-    return run(s, s.make_params().replace(**over), keep_series=False).metrics
+    return run(s, s.make_params().replace(**{"estimator": "truth", **over}), keep_series=False).metrics
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +56,7 @@ def test_every_shipped_scenario_completes_with_flct_above_dp_min(name):
 
 def test_traction_aware_setpoint_keeps_the_margin_and_needs_less_when_climbing_steadily():
     s = scenario.load("heading_up")
-    runs = {mode: run(s, s.make_params().replace(pressure_setpoint=mode))
+    runs = {mode: run(s, s.make_params().replace(pressure_setpoint=mode, estimator="truth"))
             for mode in ("paper", "traction")}
     for r in runs.values():
         assert r.metrics["completed"] and r.metrics["min_pressure_margin_pa"] >= 0.0

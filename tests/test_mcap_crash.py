@@ -41,7 +41,7 @@ CHILD = textwrap.dedent("""
         struct.pack_into("<d", shared, 0, t_s)
     mcaplog.McapLog.write = tracked
     s = dataclasses.replace(scenario.load("paper_circle"), duration_s=3600.0)
-    run(s, s.make_params(), mcap_path=log_path, keep_series=False)
+    run(s, s.make_params().replace(estimator="truth"), mcap_path=log_path, keep_series=False)
 """)
 
 

@@ -16,7 +16,7 @@ def test_run_log_decodes_with_the_mcap_reader(tmp_path):
     (CDR, ros2msg schemas) with mcap-ros2-support's decoder, as Foxglove and PlotJuggler do."""
     s = scenario.load("paper_straight")
     path = tmp_path / "run.mcap"
-    res = run(s, s.make_params(), mcap_path=path, keep_series=False)
+    res = run(s, s.make_params().replace(estimator="truth"), mcap_path=path, keep_series=False)
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()

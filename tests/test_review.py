@@ -35,7 +35,7 @@ def full_rate_run(tmp_path_factory):
     """paper_straight logged at every control tick (log_rate_hz = ctrl_rate_hz)."""
     d = tmp_path_factory.mktemp("full")
     s = scenario.load("paper_straight")
-    p = s.make_params()
+    p = s.make_params().replace(estimator="truth")
     p = p.replace(log_rate_hz=p.ctrl_rate_hz)
     res = run(s, p, mcap_path=d / "run.mcap", keep_series=False)
     return res, d / "run.mcap", d
@@ -62,7 +62,7 @@ def test_metrics_from_the_log_match_the_runner(full_rate_run, tmp_path):
 
 def test_at_the_default_log_rate_the_metrics_agree_closely_and_say_why_they_differ(tmp_path):
     s = _short("paper_circle", 20.0)
-    res = run(s, s.make_params(), mcap_path=tmp_path / "c.mcap", keep_series=False)
+    res = run(s, s.make_params().replace(estimator="truth"), mcap_path=tmp_path / "c.mcap", keep_series=False)
     got = review([tmp_path / "c.mcap"], tmp_path / "r")["logs"][0]
     assert "50 Hz" in got["sample_rate_note"]
     m = got["metrics"]
@@ -97,7 +97,7 @@ def test_compare_overlays_flct_and_pid(tmp_path):
     paths = []
     for ctrl in ("flct", "pid"):
         paths.append(tmp_path / f"{ctrl}.mcap")
-        run(s, s.make_params().replace(controller=ctrl), mcap_path=paths[-1], keep_series=False)
+        run(s, s.make_params().replace(estimator="truth").replace(controller=ctrl), mcap_path=paths[-1], keep_series=False)
     result = review(paths, tmp_path / "cmp", compare=True)
     assert result["compare"]["labels"] == ["paper_circle/FLCT", "paper_circle/PID"]
     for p in result["compare"]["plots"].values():
