@@ -2,13 +2,22 @@
 the MAVLink vehicle endpoint, against a Hardware object (companion/hardware.py).
 
     companion [--config FILE] [--set name=value ...] [--link URL] [--param-file PATH]
-              [--hardware MODULE:FACTORY] [--speedup N] [--duration S]
+              [--hardware MODULE:FACTORY] [--speedup N] [--duration S] [--log PATH|off]
 
 Modes (companion/mavlink/modes.py): in MANUAL, HOLD and GUIDED the tracks are stopped; in
 AUTO the FLCT (or PID) tracks the mission's reference (mission/items.py), in RTL a
 straight return to the position the companion started at. The suction controller runs in
 every mode, armed or not: the fan is never stopped on a wall. SIGINT/SIGTERM end the loop
 and leave the robot in the safe state: tracks stopped, fan at the holding set-point.
+
+Log: the companion's own view goes to an MCAP file (companion/mcaplog.py): /estimate,
+/reference, /errors, /commands, /pressure at log_rate_hz and the pose (foxglove
+FrameTransform/PoseInFrame), /mode (mode, armed, mission item) on every change, /events
+(foxglove.Log: every STATUSTEXT, mode change, failsafe), /mavlink/commands (each command
+received and its result) and /mavlink/mission (each mission stored). log_time is hardware
+time plus an epoch: the UTC wall clock at hardware time 0 (metadata ``companion_clock``), so
+the log reads in real time aboard. fsync every 2 s (field notes section 2). ``--log off``
+disables it; by default logs/companion-<UTC time>.mcap.
 
 Time: the control loop runs on hardware time (``Hardware.now``); the link (heartbeat,
 telemetry rates, protocol timeouts, GCS failsafe) on the monotonic wall clock. With a
@@ -19,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import signal
 import sys
 import time
@@ -34,6 +44,8 @@ from companion.mavlink.mission_protocol import (STATE_ACTIVE, STATE_COMPLETE, ST
 from companion.mavlink.params_protocol import ParamStore
 from companion.mavlink.telemetry import VehicleSnapshot
 from companion.mavlink.vehicle import MavlinkVehicle
+from companion.mcaplog import McapLog
+from pymavlink.dialects.v20 import common as _ml  # after companion.mavlink.vehicle: MAVLink 2
 from companion.messages import Health, TrackCommand
 from companion.model import RobotModel
 from companion.params import Params
@@ -44,6 +56,47 @@ from mission.reference import Pose
 
 DEFAULT_LINK = "udpout:127.0.0.1:14550"
 DEFAULT_HARDWARE = "sitl.companion_sim:make_hardware"
+# Series of the companion's log: the names the SITL runner uses, so `sitl review` reads both.
+EST_FIELDS = ("x_m", "y_m", "psi_rad", "v_mps", "psi_dot_rps", "vy_mps", "health", "pos_sigma_m", "psi_sigma_rad")
+REF_FIELDS = ("x_m", "y_m", "psi_rad", "v_mps", "psi_dot_rps")
+ERR_FIELDS = ("ex_m", "ey_m", "epsi_rad", "ky", "kpsi", "kp")
+CMD_FIELDS = ("omega1_cmd_rps", "omega2_cmd_rps", "force1_n", "force2_n", "saturated", "fan_cmd_rpm")
+PRESSURE_FIELDS = ("dp_pa", "setpoint_pa", "dp_min_pa", "margin_pa")
+MODE_SCHEMA = {"type": "object", "title": "wallclimb.Mode", "properties": {
+    "t_s": {"type": "number"}, "mode": {"type": "string"}, "armed": {"type": "boolean"},
+    "mission_current": {"type": "integer"}, "mission_state": {"type": "integer"},
+    "failsafe": {"type": "boolean"}, "reason": {"type": "string"}}}
+COMMAND_SCHEMA = {"type": "object", "title": "wallclimb.MavlinkCommand", "properties": {
+    "t_s": {"type": "number"}, "command": {"type": "integer"}, "name": {"type": "string"},
+    "params": {"type": "array", "items": {"type": ["number", "null"]}},
+    "source": {"type": "array", "items": {"type": "integer"}},
+    "result": {"type": "integer"}, "result_name": {"type": "string"}, "reason": {"type": "string"}}}
+MISSION_SCHEMA = {"type": "object", "title": "wallclimb.MissionStored", "properties": {
+    "t_s": {"type": "number"}, "count": {"type": "integer"},
+    "items": {"type": "array", "items": {"type": "object"}}}}
+RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED"}
+
+
+def open_log(path: Path, hw: Hardware, params: Params, extra: dict | None = None) -> McapLog:
+    """The companion's MCAP log; log_time = hardware time + the UTC time of hardware time 0."""
+    epoch_ns = time.time_ns() - round(hw.now() * 1e9)
+    log = McapLog(path, profile="wallclimb-companion", epoch_ns=epoch_ns, fsync_period_s=2.0,
+                  sigterm=False)
+    log.metadata("companion_clock", {"time_base": "hardware (Hardware.now, monotonic)",
+                                     "epoch_ns": str(epoch_ns),
+                                     "epoch_is": "UTC wall clock when hardware time was 0"})
+    log.metadata("params", {k: str(v) for k, v in params.as_dict().items()})
+    if extra:
+        log.metadata("companion", {k: str(v) for k, v in extra.items()})
+    log.channel("/estimate", EST_FIELDS)
+    log.channel("/reference", REF_FIELDS)
+    log.channel("/errors", ERR_FIELDS)
+    log.channel("/commands", CMD_FIELDS)
+    log.channel("/pressure", PRESSURE_FIELDS)
+    log.json_channel("/mode", MODE_SCHEMA)
+    log.json_channel("/mavlink/commands", COMMAND_SCHEMA)
+    log.json_channel("/mavlink/mission", MISSION_SCHEMA)
+    return log
 
 
 class Companion:
@@ -51,8 +104,15 @@ class Companion:
 
     def __init__(self, store: ParamStore, hw: Hardware, link: str, *,
                  wall_clock: Callable[[], float] = time.monotonic, speedup: int = 1,
-                 log: Callable[[str, str], None] | None = None) -> None:
+                 log: Callable[[str, str], None] | None = None,
+                 mcap: McapLog | str | Path | None = None) -> None:
         self.store, self.hw, self.wall_clock = store, hw, wall_clock
+        if isinstance(mcap, (str, Path)):
+            mcap = open_log(Path(mcap), hw, store.params)
+        self.mcap = mcap
+        self._log_every = 1
+        self._tick_n = 0
+        self._last_err = None
         self.speedup = max(1, int(speedup)) if hw.lockstep else 1
         self.events: list[tuple[float, str, str]] = []
         self._log_cb = log
@@ -68,7 +128,8 @@ class Companion:
         s0 = hw.read()
         self.home = Pose(s0.estimate.x_m, s0.estimate.y_m, s0.estimate.psi_rad)
         self._sample = s0
-        self.vehicle = MavlinkVehicle(self, store, link, clock=wall_clock, log=self._log)
+        self.vehicle = MavlinkVehicle(self, store, link, clock=wall_clock, log=self._log,
+                                      on_command=self._command_logged)
         p = lambda: self.store.params  # noqa: E731
         v = self.vehicle
         self.failsafes = Failsafes([
@@ -82,6 +143,9 @@ class Companion:
         ], self._failsafe_event)
         self.tick_wall: list[float] = []  # wall time of each loop iteration start (bench)
         self._stop = False
+        self._mode_logged = None
+        self._set_log_rate(store.params)
+        self._log_mode("start")
 
     # --- plumbing ---------------------------------------------------------------------------
     @property
@@ -95,9 +159,44 @@ class Companion:
         self.drivable = DrivableReference(self.model)
 
     def _log(self, severity: str, text: str) -> None:
-        self.events.append((self.hw.now(), severity, text))
+        t = self.hw.now()
+        self.events.append((t, severity, text))
+        if self.mcap is not None:
+            self.mcap.event(t, text, severity if severity in ("debug", "info", "warning", "error") else "info",
+                            "companion")
         if self._log_cb:
             self._log_cb(severity, text)
+
+    # --- the MCAP log ---------------------------------------------------------------------
+    def _set_log_rate(self, p: Params) -> None:
+        self._log_every = max(1, int(round(p.ctrl_rate_hz / p.log_rate_hz)))
+
+    def _log_mode(self, reason: str) -> None:
+        if self.mcap is None:
+            return
+        ms = self.vehicle.mission
+        key = (self.mode.name, self.armed, ms.current, ms.state, self.failsafe_active)
+        if key == self._mode_logged:
+            return
+        self._mode_logged = key
+        self.mcap.write_json("/mode", self.hw.now(), {
+            "t_s": self.hw.now(), "mode": self.mode.name, "armed": self.armed,
+            "mission_current": ms.current, "mission_state": ms.state,
+            "failsafe": self.failsafe_active, "reason": reason})
+
+    def _command_logged(self, m, cmd: int, params, result: int, why: str | None) -> None:
+        if self.mcap is None:
+            return
+        entry = _ml.enums["MAV_CMD"].get(cmd)
+        name = entry.name if entry is not None else f"MAV_CMD {cmd}"
+        t = self.hw.now()
+        self.mcap.write_json("/mavlink/commands", t, {
+            "t_s": t, "command": cmd, "name": name,
+            "params": [None if not isinstance(v, (int, float)) or not math.isfinite(v) else float(v) for v in params],
+            "source": [m.get_srcSystem(), m.get_srcComponent()], "result": result,
+            "result_name": RESULT_NAMES.get(result, str(result)), "reason": why or ""})
+        self.mcap.event(t, f"command {name}: {RESULT_NAMES.get(result, result)}" + (f" ({why})" if why else ""),
+                        "info" if result == 0 else "warning", "mavlink")
 
     def _say(self, severity: int, text: str) -> None:
         self.vehicle.statustext(severity, text)
@@ -199,6 +298,12 @@ class Companion:
         self.items = items
         self._reported.clear()
         self.plan = None
+        if self.mcap is not None:
+            t = self.hw.now()
+            self.mcap.write_json("/mavlink/mission", t, {"t_s": t, "count": len(items), "items": [
+                {"seq": it.seq, "frame": it.frame, "command": it.command,
+                 "params": [None if math.isnan(v) else v for v in (it.param1, it.param2, it.param3, it.param4)],
+                 "x": it.x, "y": it.y} for it in items]})
 
     def upload_refusal(self) -> str | None:
         if self.armed and self.mode.drives:
@@ -207,6 +312,7 @@ class Companion:
 
     def params_changed(self, params: Params) -> None:
         self._build_controllers(params)
+        self._set_log_rate(params)
         self._log("info", "parameters changed: controllers rebuilt")
 
     def snapshot(self) -> VehicleSnapshot:
@@ -285,6 +391,7 @@ class Companion:
 
     def _changed(self, what: str) -> None:
         self._log("info", what)
+        self._log_mode(what)
         self.vehicle.heartbeat()
 
     def _failsafe_event(self, fs: Failsafe, ev: str) -> None:
@@ -295,8 +402,11 @@ class Companion:
                 self._stop_driving()
                 self.mode = modes.HOLD
                 self._changed("mode HOLD (failsafe)")
+            else:
+                self._log_mode(f"failsafe {fs.name}")
         else:
             self._say(5, f"failsafe {fs.name} cleared")
+            self._log_mode(f"failsafe {fs.name} cleared")
             self.vehicle.heartbeat()
 
     # --- the loop ---------------------------------------------------------------------------
@@ -312,9 +422,10 @@ class Companion:
         self._progress(t)
         cmd = None
         accel = 0.0
+        ref = err = None
         if self.armed and self.mode.drives and self.plan is not None and est.health != Health.FAILED:
             ref = self.drivable(self.plan.trajectory.at(t), est)
-            cmd, _ = self.ctrl.update(est, ref, s.dp_pa)
+            cmd, err = self.ctrl.update(est, ref, s.dp_pa)
             accel = self.ctrl.last_accel_demand
         if cmd is None:
             cmd = TrackCommand(t, 0.0, 0.0)
@@ -327,7 +438,28 @@ class Companion:
         sn.v_mps, sn.vy_mps, sn.psi_dot_rps, sn.health = est.v_mps, est.vy_mps, est.psi_dot_rps, est.health
         sn.dp_pa, sn.setpoint_pa = s.dp_pa, fan.setpoint_pa
         sn.omega1_cmd_rps, sn.omega2_cmd_rps, sn.fan_cmd_rpm = cmd.omega1_rps, cmd.omega2_rps, fan_rpm
+        if self.mcap is not None:
+            self._tick_n += 1
+            if self._tick_n >= self._log_every:
+                self._tick_n = 0
+                self._write_log(t, est, ref, err, cmd, fan, fan_rpm, s.dp_pa, dp_min)
+            if self.vehicle.mission.current != (self._mode_logged or (0, 0, -1))[2]:
+                self._log_mode("mission item")
         hw.step(1.0 / p.ctrl_rate_hz)
+
+    def _write_log(self, t, est, ref, err, cmd, fan, fan_rpm, dp, dp_min) -> None:
+        lg = self.mcap
+        lg.write("/estimate", t, (est.x_m, est.y_m, est.psi_rad, est.v_mps, est.psi_dot_rps, est.vy_mps,
+                                  float(est.health),
+                                  est.pos_sigma_m, est.psi_sigma_rad))
+        lg.write_pose(t, est.x_m, est.y_m, est.psi_rad, child="base_link_estimate")
+        if ref is not None:
+            lg.write("/reference", t, (ref.x_m, ref.y_m, ref.psi_rad, ref.v_mps, ref.psi_dot_rps))
+        if err is not None:
+            lg.write("/errors", t, (err.ex_m, err.ey_m, err.epsi_rad, *err.gains))
+        lg.write("/commands", t, (cmd.omega1_rps, cmd.omega2_rps, cmd.force1_n, cmd.force2_n,
+                                  float(cmd.saturated), fan_rpm))
+        lg.write("/pressure", t, (dp, fan.setpoint_pa, dp_min, dp - dp_min))
 
     def safe_state(self) -> None:
         """Tracks stopped, fan at the holding set-point (or what it holds now, if more)."""
@@ -338,6 +470,7 @@ class Companion:
         self.armed = False
         self.plan = None
         self.mode = modes.HOLD
+        self._log_mode("companion stopping")
         try:
             self._say(5, "companion stopping: tracks stopped, suction held")
             self.vehicle.heartbeat()
@@ -377,6 +510,9 @@ class Companion:
 
     def close(self) -> None:
         self.vehicle.close()
+        if self.mcap is not None:
+            self.mcap.event(self.hw.now(), "companion closed", "info", "companion")
+            self.mcap.close()
 
 
 # --- command line --------------------------------------------------------------------------
@@ -403,6 +539,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--hardware", help=f"MODULE:FACTORY building the hardware (default {DEFAULT_HARDWARE})")
     ap.add_argument("--speedup", type=int, default=1, help="control ticks per period with simulated hardware")
     ap.add_argument("--duration", type=float, help="stop after this many seconds (wall time)")
+    ap.add_argument("--log", default=None, metavar="PATH",
+                    help="MCAP log of the companion's own view (default logs/companion-<UTC time>.mcap; "
+                         "'off' for none)")
     return ap
 
 
@@ -429,7 +568,19 @@ def main(argv: list[str] | None = None) -> int:
 
     store = ParamStore(params, pfile, warn=lambda s: log("warning", s))
     hw = load_hardware(hwspec, store.params)
-    app = Companion(store, hw, link, speedup=args.speedup, log=log)
+    logarg = args.log if args.log is not None else extra.get("log")
+    mcap = None
+    if logarg != "off":
+        path = (Path(logarg) if logarg else
+                Path("logs") / time.strftime("companion-%Y%m%dT%H%M%SZ.mcap", time.gmtime()))
+        try:
+            mcap = open_log(path, hw, store.params, {"link": link, "hardware": hwspec,
+                                                     "identity": store.params.mav_autopilot})
+        except OSError as e:
+            print(f"companion: cannot open log {path}: {e}", file=sys.stderr)
+            return 2
+        log("info", f"logging to {path}")
+    app = Companion(store, hw, link, speedup=args.speedup, log=log, mcap=mcap)
 
     def on_signal(signum, frame):
         log("info", f"signal {signum}: stopping")

@@ -82,6 +82,8 @@ class Commands:
         self.v.send(self.v.mav.command_ack_encode(cmd, result, 0, 0, m.get_srcSystem(), m.get_srcComponent()))
         if why:
             self.v.statustext(4 if result else 6, why)
+        if self.v.on_command is not None:
+            self.v.on_command(m, cmd, p, result, why)
         for fn in self._after:  # requested messages follow their ACK
             fn()
 

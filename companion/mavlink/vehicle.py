@@ -63,8 +63,11 @@ class VehicleCore(Protocol):
 class MavlinkVehicle:
     def __init__(self, core: VehicleCore, store: ParamStore, url: str, *,
                  clock: Callable[[], float] = time.monotonic,
-                 log: Callable[[str, str], None] = lambda sev, text: None) -> None:
+                 log: Callable[[str, str], None] = lambda sev, text: None,
+                 on_command: Callable | None = None) -> None:
         self.core, self.store, self.clock, self.log = core, store, clock, log
+        # on_command(msg, command, params, result, reason): every command answered (the log)
+        self.on_command = on_command
         p = store.params
         self.sysid = p.mav_sysid
         self.identity = p.mav_autopilot
