@@ -7,8 +7,7 @@
    Writer with the same JSON text (the writer McapLog used before).
 2. Slowdown of a closed-loop run with logging on against off (goal < 20%): wall time of
    sitl.runner.run, best of N interleaved repeats, FLCT and PID; logging as the runner does
-   it today (JSON), with CDR series, and with the pose channels added (20 Hz) (the write_pose call
-   proposed for the runner, simulated by a wrapper on the /truth write).
+   it (CDR series and the pose channels at 20 Hz), and with JSON series instead.
    slowdown = wall(log on) / wall(log off) - 1.
 3. Flush cadence: file size and number of chunks of one run at flush periods 0.25, 0.5
    (the default), 1 s and never (chunks closed at the chunk size only). SIGKILL loss is
@@ -28,6 +27,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import sitl.runner as runner  # noqa: E402
+
+ESTIMATOR = ["truth"]  # set from --estimator
 from companion.mcaplog import McapLog  # noqa: E402
 from sitl import scenario  # noqa: E402
 
@@ -87,14 +88,14 @@ def _with_pose(cls):
 
 def slowdown(name: str, repeat: int) -> list[tuple[str, str, float, float]]:
     scn = scenario.load(name)
-    modes = {"off": None, "json": McapLog, "cdr": functools.partial(McapLog, encoding="cdr"),
-             "json+pose": _with_pose(McapLog),
-             "cdr+pose": functools.partial(_with_pose(McapLog), encoding="cdr")}
+    # The runner logs CDR series plus the pose at 20 Hz; 'json' forces JSON series instead.
+    modes = {"off": None, "runner": McapLog,
+             "json": lambda path, **kw: McapLog(path, **{**kw, "encoding": "json"})}
     rows = []
     runner.run(scenario.load("paper_straight"), keep_series=False)  # numba cache, imports
     with tempfile.TemporaryDirectory() as d:
         for ctrl in ("flct", "pid"):
-            p = scn.make_params().replace(controller=ctrl)
+            p = scn.make_params().replace(controller=ctrl, estimator=ESTIMATOR[0])
             best = {m: math.inf for m in modes}
             for _ in range(repeat):
                 for mode, cls in modes.items():
@@ -115,7 +116,7 @@ def flush_sizes(name: str) -> list[tuple[str, int, int]]:
         for period in (0.25, 0.5, 1.0, math.inf):
             runner.McapLog = functools.partial(McapLog, flush_period_s=period)
             path = Path(d) / "f.mcap"
-            runner.run(scn, scn.make_params(), mcap_path=path, keep_series=False)
+            runner.run(scn, scn.make_params().replace(estimator=ESTIMATOR[0]), mcap_path=path, keep_series=False)
             from companion.mcap_recover import read_log
             from mcap.reader import make_reader
             with open(path, "rb") as f:
@@ -131,7 +132,11 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--scenario", default="paper_circle")
     ap.add_argument("--messages", type=int, default=100_000)
+    ap.add_argument("--estimator", default="truth", choices=("truth", "ekf"),
+                    help="what the controllers see in the closed-loop runs (truth: the fastest "
+                         "loop, so logging weighs most)")
     a = ap.parse_args()
+    ESTIMATOR[0] = a.estimator
     with tempfile.TemporaryDirectory() as d:
         print(f"1. messages per second ({a.messages} records of 13 floats, a chunk every 0.5 s at 50 Hz)")
         for k, v in msgs_per_s(Path(d), a.messages).items():
