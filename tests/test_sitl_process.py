@@ -175,3 +175,17 @@ def test_companion_without_sitl_goes_to_its_estimator_failsafe(procs):
     finally:
         app.close()
         hw.close()
+
+
+def test_mission_job_end_to_end(tmp_path):
+    """sitl + companion processes, a shipped .plan uploaded over MAVLink, flown to completion."""
+    log = tmp_path / "job.mcap"
+    r = subprocess.run([sys.executable, "-m", "sitl.mission_job", "--plan", "paper_straight", "--log", str(log),
+                        "--timeout", "50"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    assert f"log: {log}" in r.stdout
+    res = json.loads(r.stdout[r.stdout.index("{"):r.stdout.rindex("}") + 1])
+    assert res["completed"] and res["items_reached"][-1] == 3
+    assert res["companion_exit"] == 0 and res["sitl_exit"] == 0
+    msgs, events = _log_summary(log)
+    assert events[-1].startswith("run end") and sum(t == "/truth" for t, _l, _d in msgs) > 1000

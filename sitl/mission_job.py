@@ -1,0 +1,234 @@
+"""The main job: SITL and the companion as two processes, a mission flown through MAVLink.
+
+    python -m sitl.mission_job [--plan NAME|PATH.plan] [--seed N] [--speedup max|N]
+                               [--log PATH.mcap] [--set name=value ...] [--timeout S]
+
+1. starts ``python -m sitl.sitl_process`` (plant + sensor models, lockstep, MCAP log of the
+   truth) and ``companion --hardware companion.hw_hil:make_hardware`` (the companion process
+   unchanged, its hardware the simulator over MAVLink, WALLCLIMB_SITL says where);
+2. acts as a ground station on 127.0.0.1 (pymavlink): waits for the vehicle's heartbeat,
+   uploads a shipped QGroundControl .plan (mission/plans/) with the mission protocol
+   (MISSION_COUNT, MISSION_REQUEST_INT / MISSION_ITEM_INT, MISSION_ACK), arms, sends
+   MAV_CMD_MISSION_START, follows MISSION_CURRENT / MISSION_ITEM_REACHED / STATUSTEXT;
+3. when the vehicle says "mission complete" (or a failsafe / the timeout ends it), stops the
+   companion (SIGTERM: tracks stopped, suction held) and then the simulator (which closes its
+   log), and prints the result and where the log is.
+
+Every wait is bounded (``--timeout`` of wall time in all); both processes are killed on any
+exit path. Exit status 0 when the mission completed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as ml  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+PLANS = ROOT / "mission" / "plans"
+
+
+def free_udp_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def find_plan(name: str) -> Path:
+    p = Path(name)
+    if p.suffix == ".plan" and p.exists():
+        return p
+    cand = PLANS / f"{p.stem}.plan"
+    if cand.exists():
+        return cand
+    names = ", ".join(sorted(q.stem for q in PLANS.glob("*.plan")))
+    raise SystemExit(f"mission_job: no plan {name!r} (shipped: {names})")
+
+
+class Gcs:
+    def __init__(self, port: int) -> None:
+        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
+                                               source_component=190, dialect="common")
+        self.mav = self.conn.mav
+        self._hb = 0.0
+        self.texts: list[str] = []
+        self.reached: list[int] = []
+
+    def heartbeat(self) -> None:
+        if time.monotonic() - self._hb > 0.5:
+            self.mav.heartbeat_send(ml.MAV_TYPE_GCS, ml.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            self._hb = time.monotonic()
+
+    def wait(self, types, timeout: float, cond=None):
+        types = [types] if isinstance(types, str) else list(types)
+        want = set(types) | {"STATUSTEXT", "MISSION_ITEM_REACHED"}
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:  # bounded by timeout
+            self.heartbeat()
+            m = self.conn.recv_match(type=list(want), blocking=True, timeout=0.05)
+            if m is None:
+                continue
+            if m.get_type() == "STATUSTEXT":
+                self.texts.append(m.text)
+                print(f"vehicle: {m.text}", flush=True)
+            if m.get_type() == "MISSION_ITEM_REACHED" and (not self.reached or self.reached[-1] != m.seq):
+                self.reached.append(m.seq)
+            if m.get_type() in types and (cond is None or cond(m)):
+                return m
+        return None
+
+    def command(self, cmd: int, *p: float, timeout: float = 3.0):
+        p = list(p) + [0.0] * (7 - len(p))
+        for _ in range(3):  # a lost datagram: ask again
+            self.mav.command_long_send(1, 1, cmd, 0, *p)
+            ack = self.wait("COMMAND_ACK", timeout / 3, cond=lambda m: m.command == cmd)
+            if ack is not None:
+                return ack
+        return None
+
+    def upload(self, items, timeout: float = 20.0) -> None:
+        self.mav.mission_count_send(1, 1, len(items), 0)
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            m = self.wait(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], max(0.1, end - time.monotonic()))
+            if m is None:
+                break
+            if m.get_type() == "MISSION_ACK":
+                if m.type != ml.MAV_MISSION_ACCEPTED:
+                    raise RuntimeError(f"mission refused: MISSION_ACK type {m.type}")
+                return
+            it = items[m.seq]
+            self.mav.mission_item_int_send(1, 1, it.seq, it.frame, it.command, int(it.seq == 0), it.autocontinue,
+                                           it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, 0)
+        raise RuntimeError("mission upload timed out")
+
+
+def _stop(proc: subprocess.Popen | None, sig=signal.SIGTERM, wait_s: float = 10.0) -> int | None:
+    if proc is None:
+        return None
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        try:
+            proc.wait(wait_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+    return proc.returncode
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--plan", default="paper_straight", help="a shipped plan (mission/plans) or a .plan file")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--speedup", default="max", help="max (as fast as lockstep allows) or N x real time")
+    ap.add_argument("--log", help="MCAP log path (default runs/mission-PLAN-seedN.mcap)")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE")
+    ap.add_argument("--timeout", type=float, default=150.0, help="wall-time bound of the whole job (s)")
+    a = ap.parse_args(argv)
+
+    from mission import plan as mp
+    plan_path = find_plan(a.plan)
+    plan = mp.load(plan_path)
+    log = Path(a.log) if a.log else ROOT / "runs" / f"mission-{plan_path.stem}-seed{a.seed}.mcap"
+    log.parent.mkdir(parents=True, exist_ok=True)
+    sets = [*a.sets, f"seed={a.seed}"]
+    maxspeed = str(a.speedup).lower() in ("0", "max")
+    sitl_speed = "max" if maxspeed else str(a.speedup)
+    comp_speed = 50 if maxspeed else max(1, int(float(a.speedup)))  # ticks per 10 ms period
+    t_job = time.monotonic()
+    deadline = t_job + a.timeout
+    sitl = comp = None
+    gcs = None
+    tmp = tempfile.TemporaryDirectory(prefix="wallclimb-job-")
+    try:
+        cmd = [sys.executable, "-m", "sitl.sitl_process", "--port", "0", "--speedup", sitl_speed,
+               "--log", str(log), "--timeout", "5", "--connect-timeout", "60"]
+        for s in sets:
+            cmd += ["--set", s]
+        sitl = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+        sitl_port = None
+        while time.monotonic() < deadline:  # bounded: its first line says where it listens
+            line = sitl.stderr.readline()
+            if not line:
+                break
+            if "listening on" in line:
+                sitl_port = int(line.rsplit(":", 1)[1])
+                break
+        if sitl_port is None:
+            raise RuntimeError("the simulator did not start")
+        gcs_port = free_udp_port()
+        env = dict(os.environ, WALLCLIMB_SITL=f"127.0.0.1:{sitl_port}")
+        cmd = [sys.executable, "-m", "companion.app", "--hardware", "companion.hw_hil:make_hardware",
+               "--link", f"udpin:127.0.0.1:{gcs_port}", "--speedup", str(comp_speed),
+               "--param-file", str(Path(tmp.name) / "params.json")]
+        for s in sets:
+            cmd += ["--set", s]
+        comp = subprocess.Popen(cmd, env=env, cwd=ROOT)
+        print(f"mission_job: sitl on 127.0.0.1:{sitl_port} (pid {sitl.pid}), companion on 127.0.0.1:{gcs_port} "
+              f"(pid {comp.pid}); plan {plan_path.name}", flush=True)
+
+        gcs = Gcs(gcs_port)
+        hb = gcs.wait("HEARTBEAT", max(0.1, min(60.0, deadline - time.monotonic())),
+                      cond=lambda m: m.get_srcComponent() == 1 and m.type != ml.MAV_TYPE_GCS)
+        if hb is None:
+            raise RuntimeError("no vehicle heartbeat")
+        ardupilot = hb.autopilot == ml.MAV_AUTOPILOT_ARDUPILOTMEGA
+        items = mp.vehicle_items(plan, home_item=ardupilot)
+        gcs.upload(items)
+        print(f"mission_job: uploaded {len(items)} items", flush=True)
+        ack = gcs.command(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        if ack is None or ack.result != ml.MAV_RESULT_ACCEPTED:
+            raise RuntimeError(f"arming refused: {ack}")
+        ack = gcs.command(ml.MAV_CMD_MISSION_START, 0, 0)
+        if ack is None or ack.result != ml.MAV_RESULT_ACCEPTED:
+            raise RuntimeError(f"mission start refused: {ack}")
+        t_start = time.monotonic()
+        print("mission_job: armed, mission started", flush=True)
+        done = gcs.wait("STATUSTEXT", max(0.1, deadline - time.monotonic()),
+                        cond=lambda m: "mission complete" in m.text or "failsafe" in m.text)
+        completed = done is not None and "mission complete" in done.text
+        wall = time.monotonic() - t_start
+        pos = gcs.wait("LOCAL_POSITION_NED", 2.0)
+        ok = completed
+    except (RuntimeError, OSError) as e:
+        print(f"mission_job: {e}", file=sys.stderr)
+        ok, completed, wall, pos = False, False, 0.0, None
+    finally:
+        rc_c = _stop(comp)
+        rc_s = _stop(sitl)
+        if sitl is not None and sitl.stderr:
+            tail = sitl.stderr.read()
+            for line in tail.splitlines():
+                if "run end" in line:
+                    print(line, flush=True)
+        if gcs is not None:
+            gcs.conn.close()
+        tmp.cleanup()
+    total = time.monotonic() - t_job
+    result = {"plan": plan_path.stem, "completed": completed, "items_reached": gcs.reached if gcs else [],
+              "mission_wall_s": round(wall, 2), "job_wall_s": round(total, 2), "companion_exit": rc_c,
+              "sitl_exit": rc_s, "log": str(log) if log.exists() else None}
+    if pos is not None:
+        result["final_local_position"] = [round(pos.x, 3), round(pos.y, 3)]
+    print(json.dumps(result, indent=1))
+    if log.exists():
+        print(f"log: {log}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
