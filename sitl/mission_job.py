@@ -12,7 +12,8 @@
    MAV_CMD_MISSION_START, follows MISSION_CURRENT / MISSION_ITEM_REACHED / STATUSTEXT;
 3. when the vehicle says "mission complete" (or a failsafe / the timeout ends it), stops the
    companion (SIGTERM: tracks stopped, suction held) and then the simulator (which closes its
-   log), and prints the result and where the log is.
+   log), and prints the result and where the logs are: the simulator's truth (--log) and,
+   beside it, the companion's own view (``*-companion.mcap``, when its app has --log).
 
 Every wait is bounded (``--timeout`` of wall time in all); both processes are killed on any
 exit path. Exit status 0 when the mission completed.
@@ -117,6 +118,11 @@ class Gcs:
         raise RuntimeError("mission upload timed out")
 
 
+def _companion_options() -> str:
+    from companion.app import build_parser
+    return build_parser().format_help()
+
+
 def _stop(proc: subprocess.Popen | None, sig=signal.SIGTERM, wait_s: float = 10.0) -> int | None:
     if proc is None:
         return None
@@ -145,6 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     plan = mp.load(plan_path)
     log = Path(a.log) if a.log else ROOT / "runs" / f"mission-{plan_path.stem}-seed{a.seed}.mcap"
     log.parent.mkdir(parents=True, exist_ok=True)
+    comp_log = log.with_name(log.stem + "-companion.mcap")
     sets = [*a.sets, f"seed={a.seed}"]
     maxspeed = str(a.speedup).lower() in ("0", "max")
     sitl_speed = "max" if maxspeed else str(a.speedup)
@@ -175,6 +182,8 @@ def main(argv: list[str] | None = None) -> int:
         cmd = [sys.executable, "-m", "companion.app", "--hardware", "companion.hw_hil:make_hardware",
                "--link", f"udpin:127.0.0.1:{gcs_port}", "--speedup", str(comp_speed),
                "--param-file", str(Path(tmp.name) / "params.json")]
+        if "--log" in _companion_options():
+            cmd += ["--log", str(comp_log)]
         for s in sets:
             cmd += ["--set", s]
         comp = subprocess.Popen(cmd, env=env, cwd=ROOT)
@@ -221,12 +230,13 @@ def main(argv: list[str] | None = None) -> int:
     total = time.monotonic() - t_job
     result = {"plan": plan_path.stem, "completed": completed, "items_reached": gcs.reached if gcs else [],
               "mission_wall_s": round(wall, 2), "job_wall_s": round(total, 2), "companion_exit": rc_c,
-              "sitl_exit": rc_s, "log": str(log) if log.exists() else None}
+              "sitl_exit": rc_s, "log": str(log) if log.exists() else None,
+              "companion_log": str(comp_log) if comp_log.exists() else None}
     if pos is not None:
         result["final_local_position"] = [round(pos.x, 3), round(pos.y, 3)]
     print(json.dumps(result, indent=1))
     if log.exists():
-        print(f"log: {log}")
+        print(f"log: {log}" + (f" (companion's view: {comp_log})" if comp_log.exists() else ""))
     return 0 if ok else 1
 
 
