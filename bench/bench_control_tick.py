@@ -44,6 +44,7 @@ def ticks(name: str, controller: str) -> dict[str, np.ndarray]:
     sp0 = min(sp0, 0.99 * p.fan_k_pa_per_rpm2 * p.fan_max_rpm ** 2 / (1.0 + p.leak_amp))
     plant = Plant.steady(p, sp0, init.x_m, init.y_m, init.psi_rad)
     drivable = DrivableReference(model)
+    drivable.prepare(scn.trajectory)  # as the runner and the companion do before the loop
     sensors = SensorSuite(p, np.random.default_rng(p.seed))
     est = Estimator(p, initial=(init.x_m, init.y_m, init.psi_rad), t_s=0.0)
     parts = {k: np.zeros(n) for k in ("estimator", "reference", "controller", "suction", "tick")}

@@ -353,6 +353,7 @@ class Companion:
             self.plan = None
             return f"cannot drive the mission: {e}"
         self.ctrl.reset()
+        self.drivable.prepare(self.plan.trajectory)  # no table build inside the control loop
         self._say(6, f"{self.mode.name}: driving from item {self.plan.first}, "
                      f"{self.plan.trajectory.duration_s:.1f} s")
         return None

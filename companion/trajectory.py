@@ -92,6 +92,14 @@ class DrivableReference:
         tab.append(tab[0])
         return tab
 
+    def prepare(self, trajectory) -> None:
+        """Build the sideslip tables of every turning segment of a ReferenceTrajectory now
+        (about 50 ms each), so the control loop never stalls on the first tick of an arc."""
+        for piece in trajectory.pieces:
+            seg = piece.seg
+            if hasattr(seg, "radius_m"):
+                self._table(seg.speed_mps, piece.turn * seg.speed_mps / seg.radius_m)
+
     def __call__(self, ref: Reference, est: StateEstimate | None = None) -> Reference:
         if ref.psi_dot_rps == 0.0 or ref.v_mps <= 0.0:
             return ref

@@ -73,6 +73,7 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
     plant = Plant.steady(p, sp0, init.x_m, init.y_m, init.psi_rad)
     traj = scenario.trajectory
     drivable = DrivableReference(model, vy_is_measured=p.estimator == "truth")
+    drivable.prepare(traj)
 
     # What the controllers see: the truth, or the estimator fed by the sensor models.
     use_ekf = p.estimator == "ekf"
