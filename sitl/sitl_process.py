@@ -164,6 +164,8 @@ class SitlServer:
         self._stop = True
 
     def on_signal(self, signum, frame) -> None:
+        if self._stop:
+            return  # a second signal while the log closes: let it finish
         self._stop = True
         raise Interrupted(signum)
 

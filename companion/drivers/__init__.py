@@ -1,6 +1,35 @@
 """Drivers for the robot's real devices, behind the companion's hardware boundary.
 
 Each driver turns a device's byte stream (or register map) into companion.messages records;
-a real-robot Hardware implementation (companion/hardware.py) composes them. They never
-import sitl/. Present: nlink (Nooploop LinkTrack UWB tag over serial).
+a real-robot Hardware implementation (companion/hardware.py) composes them with the
+estimator, as companion/hw_hil.py does for the simulator. They never import sitl/.
+
+What a driver looks like to that composition (structural protocols, nothing to inherit):
+  SensorDriver   fileno() for select, measurements(timeout_s) -> records (UwbMeasurement,
+                 ImuMeasurement, EncoderMeasurement, PressureMeasurement) stamped on the
+                 host's monotonic clock at the time they were valid, close().
+  TrackDriver    set_speeds(omega1_rps, omega2_rps): the sprocket speed set-points, held
+                 by the motor controller until the next call; stop().
+  FanDriver      set_rpm(rpm): the fan set-point; never stopped by the driver itself.
+Present: nlink (Nooploop LinkTrack UWB tag over serial: ``nlink.SerialReader`` is a SensorDriver;
+its ``poll`` gives the decoded frames themselves).
 """
+
+from __future__ import annotations
+
+from typing import Protocol
+
+
+class SensorDriver(Protocol):
+    def fileno(self) -> int: ...
+    def measurements(self, timeout_s: float = 0.0) -> list: ...
+    def close(self) -> None: ...
+
+
+class TrackDriver(Protocol):
+    def set_speeds(self, omega1_rps: float, omega2_rps: float) -> None: ...
+    def stop(self) -> None: ...
+
+
+class FanDriver(Protocol):
+    def set_rpm(self, rpm: float) -> None: ...
