@@ -118,6 +118,25 @@ class Gcs:
         raise RuntimeError("mission upload timed out")
 
 
+def _tracking(comp_log: Path) -> dict:
+    """The mission's tracking metrics from the companion's log (its estimate against the
+    reference, /errors while driving), with the runner's definitions (sitl.metrics)."""
+    if not comp_log.exists():
+        return {}
+    try:
+        from companion.mcap_recover import read_log
+        from sitl.metrics import tracking_metrics
+        e = read_log(comp_log).series.get("/errors")
+        if not e or len(e["t_s"]) < 2:
+            return {}
+        m = tracking_metrics(e["t_s"], e["ey_m"], e["epsi_rad"])
+        keep = ("settling_time_s", "lateral_rms_m", "lateral_max_m", "heading_rms_deg")
+        return {"tracking_estimate_vs_reference": {k: (round(m[k], 4) if isinstance(m.get(k), float) else m.get(k))
+                                                    for k in keep}}
+    except Exception as ex:  # a log this job cannot read is reported, not fatal
+        return {"tracking_estimate_vs_reference": f"unreadable: {ex}"}
+
+
 def _companion_options() -> str:
     from companion.app import build_parser
     return build_parser().format_help()
@@ -234,6 +253,7 @@ def main(argv: list[str] | None = None) -> int:
               "companion_log": str(comp_log) if comp_log.exists() else None}
     if pos is not None:
         result["final_local_position"] = [round(pos.x, 3), round(pos.y, 3)]
+    result.update(_tracking(comp_log))
     print(json.dumps(result, indent=1))
     if log.exists():
         print(f"log: {log}" + (f" (companion's view: {comp_log})" if comp_log.exists() else ""))
