@@ -12,9 +12,10 @@ $(BIN)/python:
 setup: $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[sitl,test]'
 
-# The main job: a SITL run of the paper's straight line, end to end, with its MCAP log.
+# The main job: SITL and the companion as processes; a ground station (pymavlink) uploads
+# mission/plans/paper_straight.plan, arms and starts it; prints the result and the logs.
 demo: setup
-	$(BIN)/sitl run paper_straight
+	$(BIN)/python -m sitl.mission_job --plan paper_straight
 
 test: setup
 	$(BIN)/python -m pytest -n 2 tests

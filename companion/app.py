@@ -511,6 +511,7 @@ class Companion:
 
     def close(self) -> None:
         self.vehicle.close()
+        getattr(self.hw, "close", lambda: None)()  # e.g. tells a SITL process to stop now
         if self.mcap is not None:
             self.mcap.event(self.hw.now(), "companion closed", "info", "companion")
             self.mcap.close()

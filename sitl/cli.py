@@ -6,6 +6,8 @@
     sitl params                                the parameter table (name, default, unit, range)
     sitl report [--out docs/reproduction.md]   the reproduction report of the paper's scenarios
     sitl review LOG.mcap [--compare LOG2 ...] [--out DIR] [--json]   review a log: metrics, events, plots
+    sitl serve [...]                           SITL as its own process (`sitl serve --help`)
+    sitl mission [--plan NAME ...]             the main job end to end (`sitl mission --help`)
 """
 
 from __future__ import annotations
@@ -148,10 +150,29 @@ def build_parser() -> argparse.ArgumentParser:
     rp.set_defaults(func=cmd_report)
     from sitl.review import add_subcommand as add_review
     add_review(sub)
+    sv = sub.add_parser("serve", help="run SITL as its own process for a companion (lockstep over MAVLink HIL)",
+                        add_help=False)
+    sv.add_argument("rest", nargs=argparse.REMAINDER)
+    sv.set_defaults(func=lambda a: _delegate(DELEGATED["serve"], a.rest))
+    mj = sub.add_parser("mission", help="the main job: SITL + companion processes, a ground station flies a plan",
+                        add_help=False)
+    mj.add_argument("rest", nargs=argparse.REMAINDER)
+    mj.set_defaults(func=lambda a: _delegate(DELEGATED["mission"], a.rest))
     return ap
 
 
+def _delegate(module: str, argv: list[str]) -> int:
+    import importlib
+    return importlib.import_module(module).main(argv)
+
+
+DELEGATED = {"serve": "sitl.sitl_process", "mission": "sitl.mission_job"}
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] in DELEGATED:  # their own parsers, their own --help
+        return _delegate(DELEGATED[argv[0]], argv[1:])
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

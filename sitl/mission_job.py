@@ -237,6 +237,11 @@ def main(argv: list[str] | None = None) -> int:
         ok, completed, wall, pos = False, False, 0.0, None
     finally:
         rc_c = _stop(comp)
+        if sitl is not None:
+            try:  # told by the companion (or by its silence), SITL closes its log and exits itself
+                sitl.wait(3.0)
+            except subprocess.TimeoutExpired:
+                pass
         rc_s = _stop(sitl)
         if sitl is not None and sitl.stderr:
             tail = sitl.stderr.read()
