@@ -9,15 +9,24 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
-setup: $(BIN)/python
+# The demo needs the simulator only; the tests also need the ground stations (MAVSDK,
+# MAVProxy) and the reference libraries: each installs what it needs, once.
+$(VENV)/.sitl: $(BIN)/python pyproject.toml
+	$(BIN)/python -m pip install --quiet -e '.[sitl]'
+	touch $@
+
+$(VENV)/.test: $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[sitl,test]'
+	touch $@ $(VENV)/.sitl
+
+setup: $(VENV)/.test
 
 # The main job: SITL and the companion as processes; a ground station (pymavlink) uploads
 # mission/plans/paper_straight.plan, arms and starts it; prints the result and the logs.
-demo: setup
+demo: $(VENV)/.sitl
 	$(BIN)/python -m sitl.mission_job --plan paper_straight
 
-test: setup
+test: $(VENV)/.test
 	$(BIN)/python -m pytest -n 2 tests
 
 bench: setup
