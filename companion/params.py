@@ -126,6 +126,10 @@ SPECS: tuple[ParamSpec, ...] = (
        "'traction': Ks times the pressure that covers the traction the trajectory controller "
        "asks for now (plus a_min_g), never below the static conditions times Ks.",
        ("paper", "traction")),
+    _p("traction_margin", 1.25, "-", 1.0, 10.0, "safety",
+       "With pressure_setpoint='traction': factor on the pressure the traction asked now needs "
+       "(the paper's Ks = 2 stays on the static conditions). Chosen: covers the one-tick lag "
+       "of the asked forces and a 20% error in mu."),
     _p("traction_a_min_g", 0.05, "g", 0.0, 2.0, "safety",
        "With pressure_setpoint='traction': acceleration reserve always kept on top of the "
        "current demand. Chosen: covers the set-point rate limits of the trajectory controller."),

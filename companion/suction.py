@@ -2,9 +2,10 @@
 
 Set-point, 'paper': p_sp = Ks dp_min(psi_est, gamma), the worst-case acceleration a_max
 assumed at every instant. 'traction' (ours): p_sp = max(dp_min(psi_est, gamma),
-Ks * max(static conditions, pressure the tracks need for the forces the trajectory
-controller asks for now plus a reserve)). It never goes below the paper's unmultiplied
-minimum, and keeps the safety factor on what is needed now rather than on a_max.
+Ks * static conditions (slip, tipping, steering), traction_margin * the pressure at which
+each track delivers the force the trajectory controller asks for now plus a reserve). It
+never goes below the paper's unmultiplied minimum at a_max, keeps the safety factor on
+what holds the robot whatever the tracks do, and sizes traction by what is asked now.
 
 Fan speed: n = fan_ff sqrt(p_sp / k_fan) + Kpf e + Kif int e + Kdf de/dt, e = p_sp - dp.
 The paper's feed-forward Kf p_psi is linear; a centrifugal fan's static pressure grows
@@ -44,14 +45,15 @@ class SuctionController:
             return p.Ks * dp_min, dp_min
         static = mdl.dp_static(psi)
         reserve_n = 0.5 * p.m * p.traction_a_min_g * p.g
-        need = static
         if track is not None and math.isfinite(track.force1_n) and math.isfinite(track.force2_n):
-            need = max(need, mdl.dp_for_track_forces(track.force1_n, track.force2_n, psi, reserve_n, dp_now, v))
+            need = mdl.dp_for_track_forces(track.force1_n, track.force2_n, psi, reserve_n, dp_now, v)
         else:
             # A controller without a force model (PID): cover the acceleration it asks for.
             a = min(abs(accel_demand) + p.traction_a_min_g * p.g, p.a_max_g * p.g)
-            need = max(need, mdl.dp_min(psi, a=a))
-        return max(dp_min, p.Ks * need), dp_min
+            need = mdl.dp_min(psi, a=a)
+        # Never below the paper's minimum at a_max; the safety factor on what holds the robot
+        # whatever the tracks do (slip, tipping, steering); a margin on the traction asked now.
+        return max(dp_min, p.Ks * static, p.traction_margin * need), dp_min
 
     def initial_fan_rpm(self, setpoint_pa: float) -> float:
         return min(math.sqrt(max(setpoint_pa, 0.0) / self.p.fan_k_pa_per_rpm2), self.p.fan_max_rpm)

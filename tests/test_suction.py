@@ -25,12 +25,15 @@ def test_traction_setpoint_never_below_dp_min_and_covers_the_asked_forces():
     # parked: no force asked -> the static conditions times Ks, never below dp_min
     sp, dmin = sc.setpoint(math.pi / 2, TrackCommand(0.0, 0.0, 0.0, 0.0, 0.0))
     assert sp >= dmin and sp == pytest.approx(max(dmin, 2.0 * m.dp_static(math.pi / 2)))
-    # a hard pull: the set-point lets each track deliver it with the safety factor
+    # a hard pull: the set-point lets each track deliver it with traction_margin to spare
     big = TrackCommand(0.0, 0.0, 0.0, 40.0, 40.0)
     sp_big, _ = sc.setpoint(math.pi / 2, big, dp_now=4000.0, v=0.05)
     assert sp_big > sp
-    fn1, fn2 = m.normal_loads(sp_big / 2.0, math.pi / 2)
-    assert 0.57 * min(fn1, fn2) >= 40.0 - m.mu_delta * m.Ap / (2 * m.k_s) * (4000.0 - sp_big / 2.0) - 1e-6
+    need = sp_big / p.traction_margin
+    fn1, fn2 = m.normal_loads(need, math.pi / 2)
+    # the seal drag share moves with the pressure: at `need` it is what the track must add
+    seal = m.mu_delta * m.Ap / (2 * m.k_s)
+    assert 0.57 * min(fn1, fn2) == pytest.approx(40.0 - seal * 4000.0 + seal * need + 0.5 * p.m * p.traction_a_min_g * p.g)
 
 
 def closed_loop(p, psi, steps, sp_schedule):
