@@ -195,18 +195,6 @@ class RobotModel:
         fy = fy1 + fy2
         return sp - e, a1, a2, fy, mz1 + mz2 + e * fy
 
-    def lateral_load(self, fn1: float, fn2: float, f1: float = 0.0, f2: float = 0.0) -> float:
-        """The normal load (N) whose lateral friction mu_t is still free when the tracks also
-        deliver longitudinal forces f1, f2: Coulomb friction shares one budget between the
-        two directions, so each track's lateral share shrinks as sqrt(1 - (F_k / mu F_Nk)^2)
-        (a friction ellipse). With no longitudinal force it is F_N1 + F_N2."""
-        total = 0.0
-        for fn, f in ((fn1, f1), (fn2, f2)):
-            if fn > 0.0:
-                u = f / (self.mu * fn)
-                total += fn * math.sqrt(max(1.0 - u * u, 0.01))
-        return total
-
     def steady_track_forces(self, psi: float, v: float, psi_dot: float, dp: float,
                             s0: float, fy: float | None = None, mz: float | None = None) -> tuple[float, float]:
         """Tractive forces (F1, F2) that hold a constant twist (v, psi_dot) at heading psi:
