@@ -64,3 +64,19 @@ def test_gcs_heartbeat_lost_holds():
     _ticks(app, 0.1)
     assert app.mode is modes.HOLD and app.failsafes.active[0].name == "gcs"
     app.close()
+
+
+def test_shutdown_leaves_the_robot_safe_tracks_stopped_fan_holding():
+    """What SIGINT/SIGTERM do (companion/app.py runs safe_state() on the way out)."""
+    app = _app()
+    p = app.params
+    app.vehicle.mission._store([home_item(p), waypoint_wall(1, 1.0, 2.0, p)])
+    assert app.set_mode(modes.AUTO) is None and app.arm(True, False) is None
+    _ticks(app, 2.0)
+    assert app.hw.cmd[0] != 0.0 or app.hw.cmd[1] != 0.0  # it was driving
+    app.safe_state()
+    assert app.hw.cmd[0] == 0.0 and app.hw.cmd[1] == 0.0
+    sp, _ = app.suction.setpoint(app.hw.read().estimate.psi_rad)
+    assert app.hw.cmd[2] >= app.suction.initial_fan_rpm(sp) - 1e-9  # the fan keeps the robot on
+    assert not app.armed and app.mode is modes.HOLD
+    app.close()
