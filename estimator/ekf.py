@@ -144,6 +144,14 @@ class SideslipModel:
         return w * ds_psi, w * ds_v, s0 + w * ds_w
 
 
+def _advance_pose(X: float, Y: float, psi: float, v: float, vy: float, w: float,
+                  dt: float) -> tuple[float, float, float]:
+    """The output predictor's step: the pose moved by (v, vy, w) over dt at the mid-step heading."""
+    pm = psi + 0.5 * w * dt
+    c, s = math.cos(pm), math.sin(pm)
+    return X + (v * c - vy * s) * dt, Y + (v * s + vy * c) * dt, psi + w * dt
+
+
 def f_state(x: np.ndarray, dt: float, vy_tau_s: float = 10.0, slip_tau_s: float = 5.0,
             ss: SideslipModel | None = None, yb_tau_s: float = 60.0) -> np.ndarray:
     """The process model x' = f(x, dt); ss adds the modelled sideslip to the vy state."""
@@ -623,11 +631,7 @@ class Estimator:
                 break
             dt = t_m - t
             if dt > 0.0:
-                pm = psi + 0.5 * w * dt
-                c, s = math.cos(pm), math.sin(pm)
-                X += (v * c - vy * s) * dt
-                Y += (v * s + vy * c) * dt
-                psi += w * dt
+                X, Y, psi = _advance_pose(X, Y, psi, v, vy, w, dt)
                 t = t_m
             if type(m) is ImuMeasurement:
                 w = m.yaw_rate_rps - b
@@ -638,11 +642,7 @@ class Estimator:
             vy = dvy + ss.vy(psi, v, w)
         dt = t_end - t
         if dt > 0.0:
-            pm = psi + 0.5 * w * dt
-            c, s = math.cos(pm), math.sin(pm)
-            X += (v * c - vy * s) * dt
-            Y += (v * s + vy * c) * dt
-            psi += w * dt
+            X, Y, psi = _advance_pose(X, Y, psi, v, vy, w, dt)
         lag = t_end - self.t_h
         self._out_P = self._output_cov(lag) if lag > 0.0 else self.ekf.P.copy()
         P = self._out_P

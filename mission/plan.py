@@ -64,6 +64,16 @@ def _xy_to_file(it: MissionItem, local_scale: float) -> tuple[float, float]:
     return float(it.x), float(it.y)
 
 
+def _item_xy(frame: int, x: float, y: float, local_scale, where: str, missing: str) -> tuple[int, int]:
+    """x, y of a file's item as MISSION_ITEM_INT integers: a position in global and local
+    frames (refused if missing), else the raw values (0 for NaN)."""
+    if frame in GLOBAL_FRAMES or frame in LOCAL_FRAMES:
+        if math.isnan(x) or math.isnan(y):
+            raise PlanError(f"{where}: {missing} in frame {frame}")
+        return _xy_from_file(frame, x, y, local_scale, where)
+    return (0 if math.isnan(x) else round(x)), (0 if math.isnan(y) else round(y))
+
+
 def _xy_from_file(frame: int, x: float, y: float, local_scale: float, where: str) -> tuple[int, int]:
     if frame in GLOBAL_FRAMES:
         if not -90.0 <= x <= 90.0:
@@ -231,13 +241,7 @@ def loads_plan(text: str, source: str = "<plan>", *, local_scale: float = SPEC_L
             raise PlanError(f"{where}: autoContinue {d['autoContinue']!r} is not true/false")
         if "doJumpId" in d:
             _int_field(d["doJumpId"], where, "doJumpId", 0, 65535)
-        x, y = vals[4], vals[5]
-        if frame in GLOBAL_FRAMES or frame in LOCAL_FRAMES:
-            if math.isnan(x) or math.isnan(y):
-                raise PlanError(f"{where}: position (params 5, 6) is null in frame {frame}")
-            ix, iy = _xy_from_file(frame, x, y, local_scale, where)
-        else:
-            ix, iy = (0 if math.isnan(x) else round(x)), (0 if math.isnan(y) else round(y))
+        ix, iy = _item_xy(frame, vals[4], vals[5], local_scale, where, "position (params 5, 6) is null")
         items.append(MissionItem(len(items), frame, cmd, vals[0], vals[1], vals[2], vals[3], ix, iy,
                                  vals[6], 0, int(d["autoContinue"])))
     cs = mis.get("cruiseSpeed")
@@ -302,13 +306,7 @@ def loads_wpl(text: str, source: str = "<wpl>", *, local_scale: float = SPEC_LOC
         for i, v in enumerate(vals):
             if math.isinf(v):
                 raise PlanError(f"{where}: field {i + 5} is infinite")
-        x, y = vals[4], vals[5]
-        if frame in GLOBAL_FRAMES or frame in LOCAL_FRAMES:
-            if math.isnan(x) or math.isnan(y):
-                raise PlanError(f"{where}: position is NaN in frame {frame}")
-            ix, iy = _xy_from_file(frame, x, y, local_scale, where)
-        else:
-            ix, iy = (0 if math.isnan(x) else round(x)), (0 if math.isnan(y) else round(y))
+        ix, iy = _item_xy(frame, vals[4], vals[5], local_scale, where, "position is NaN")
         rows.append(MissionItem(seq, frame, cmd, vals[0], vals[1], vals[2], vals[3], ix, iy, vals[6],
                                 0, auto))
     if not rows:
