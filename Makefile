@@ -33,6 +33,7 @@ bench: setup
 	$(BIN)/python bench/bench_closed_loop.py
 	$(BIN)/python bench/bench_plant.py
 	$(BIN)/python bench/bench_fuzzy.py
+	$(BIN)/python bench/bench_lockstep.py
 
 report: setup
 	$(BIN)/sitl report --out docs/reproduction.md

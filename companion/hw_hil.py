@@ -53,6 +53,22 @@ HIL_DIFF_PRESSURE = 1 << 10
 NAN21 = [float("nan")] * 21
 
 
+def default_spin_s() -> float:
+    """How long a lockstep wait busy-polls its socket before it sleeps in select().
+
+    Waking from select() on a datagram costs ~100 us on this class of machine, twice a tick,
+    where the work of a tick is ~500 us: with a 0.5 ms spin the EKF-mode lockstep ran 22x real
+    time against 14x without (paper_circle, 2 cores, python -m sitl.lockstep_check). Each side
+    only spins while the other works, so it needs a second CPU: with one the spin would hold
+    the CPU the other process needs, and it is off.
+    """
+    try:
+        n = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        n = os.cpu_count() or 1
+    return 0.0005 if n >= 2 else 0.0
+
+
 def us(t_s: float) -> int:
     return int(round(t_s * 1e6))
 
@@ -98,13 +114,13 @@ class HilHardware:
     def __init__(self, p: Params, addr: str | tuple[str, int] = DEFAULT_SITL, *, x_m: float = 1.0,
                  y_m: float = 1.0, psi_rad: float = math.pi / 2, connect_timeout_s: float = 10.0,
                  resend_s: float = 0.05, lost_after_s: float = 1.0, lost_wait_s: float = 0.005,
-                 spin_s: float = 0.0) -> None:
+                 spin_s: float | None = None) -> None:
         if isinstance(addr, str):
             host, _, port = addr.rpartition(":")
             addr = (host or "127.0.0.1", int(port))
         self.p, self.addr = p, addr
         self.resend_s, self.lost_after_s, self.lost_wait_s = resend_s, lost_after_s, lost_wait_s
-        self.spin_s = spin_s  # busy-wait before select (0: off; on a CPU-quota-limited machine spinning starves the simulator)
+        self.spin_s = default_spin_s() if spin_s is None else spin_s  # busy-wait before select (0: off)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.setblocking(False)
@@ -160,7 +176,8 @@ class HilHardware:
             except BlockingIOError:
                 now = time.monotonic()
                 if now < spin_end:
-                    continue  # busy-wait briefly: a lockstep answer comes within ~0.1 ms
+                    os.sched_yield()  # busy-wait briefly, but hand the CPU to anyone runnable
+                    continue
                 left = deadline - now
                 if left <= 0 or not select.select([self.sock], [], [], left)[0]:
                     return False

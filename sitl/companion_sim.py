@@ -16,7 +16,7 @@ import numpy as np
 from companion.app import Companion
 from companion.hardware import HardwareSample
 from companion.mavlink.params_protocol import ParamStore
-from companion.messages import Health, TrackCommand
+from companion.messages import Health, PressureMeasurement, TrackCommand
 from companion.model import RobotModel
 from companion.params import Params
 from companion.suction import SuctionController
@@ -38,6 +38,7 @@ class SimHardware:
         self.health_override: Health | None = None
         self.dp_bias_pa = 0.0
         self.use_ekf = p.estimator == "ekf"
+        self.gauge_pa = float("nan")
         if self.use_ekf:
             from estimator.ekf import Estimator
             from sitl.sensors import SensorSuite
@@ -53,10 +54,12 @@ class SimHardware:
         if self.use_ekf:
             for rec in self.sensors.poll(tr):
                 self.estimator.update(rec)
+                if isinstance(rec, PressureMeasurement):
+                    self.gauge_pa = rec.dp_pa  # the freshest reading, as hw_hil gives it
             self.estimator.predict(tr.t_s)
             est = self.estimator.estimate()
-            if math.isfinite(self.estimator.last_dp_pa):
-                dp = self.estimator.last_dp_pa
+            if math.isfinite(self.gauge_pa):
+                dp = self.gauge_pa
         else:
             est = truth_estimate(tr)
         if self.health_override is not None:

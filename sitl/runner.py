@@ -18,12 +18,13 @@ import numpy as np
 from scipy.stats import chi2
 
 from companion.mcaplog import McapLog
-from companion.messages import Health, StateEstimate
+from companion.messages import Health, PressureMeasurement, StateEstimate
 from companion.model import RobotModel
 from companion.params import Params
 from companion.suction import SuctionController
 from companion.trajectory import DrivableReference, make_controller, tracking_errors, wrap_pi
 from estimator.ekf import Estimator
+from sitl.hil_codec import WireCodec
 from sitl.metrics import pressure_metrics, tracking_metrics
 from sitl.plant import Plant
 from sitl.scenario import Scenario
@@ -77,10 +78,14 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
 
     # What the controllers see: the truth, or the estimator fed by the sensor models.
     use_ekf = p.estimator == "ekf"
+    # The sensor records and the commands cross the HIL wire's codec (float32 fields, whole-us
+    # times) as they do behind sitl/sitl_process.py, so both paths compute the same run.
+    wire = WireCodec()
     if use_ekf:
         sensors = SensorSuite(p, np.random.default_rng(p.seed))
-        estimator = Estimator(p, initial=(init.x_m, init.y_m, init.psi_rad), t_s=0.0)
+        estimator = Estimator(p, initial=wire.pose(init.x_m, init.y_m, init.psi_rad), t_s=0.0)
         nees_pos, nees_psi, degraded = [], [], []  # per-part NEES, health != OK per tick
+        gauge_pa = float("nan")  # the last pressure-gauge record (the estimator fuses it later)
 
     # Numeric series in CDR with ros2msg schemas (Foxglove and PlotJuggler read them): a third
     # of the JSON cost per message (bench/bench_logging.py).
@@ -109,14 +114,16 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
     ended_by = None
     for k in range(n_ticks):
         tr = plant.truth()
-        t = tr.t_s
+        t = wire.time(tr.t_s)
         true_state = truth_estimate(tr)
         if use_ekf:
-            for rec in sensors.poll(tr):
+            for rec in wire.records(sensors.poll(tr)):
                 estimator.update(rec)
+                if isinstance(rec, PressureMeasurement):
+                    gauge_pa = rec.dp_pa  # the suction loop takes the freshest reading, as aboard
             estimator.predict(t)
             est = estimator.estimate()
-            dp_meas = estimator.last_dp_pa if math.isfinite(estimator.last_dp_pa) else sp0
+            dp_meas = gauge_pa if math.isfinite(gauge_pa) else sp0
             if est.health != health:
                 health = est.health
                 why = ", ".join(estimator.health()[1]) or "all sensors fresh"
@@ -156,7 +163,7 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
                 log.write("/estimate", t, (est.x_m, est.y_m, est.psi_rad, est.v_mps, est.psi_dot_rps,
                                            est.vy_mps, int(est.health), est.pos_sigma_m, est.psi_sigma_rad))
 
-        plant.step(cmd.omega1_rps, cmd.omega2_rps, fan.fan_rpm, substeps)
+        plant.step(*wire.commands(cmd.omega1_rps, cmd.omega2_rps, fan.fan_rpm), substeps)
 
         new = [(name, te) for name, te in plant.events.items() if name not in seen_events]
         plant_new = bool(new)

@@ -2,7 +2,7 @@
 
     python -m sitl.sitl_process [--port 14560] [--scenario NAME | --start X,Y,PSI_DEG]
         [--seed N] [--speedup 1|N|0|max] [--log PATH.mcap] [--timeout 2.0]
-        [--connect-timeout 30] [--duration S] [--config FILE] [--set name=value ...]
+        [--connect-timeout 30] [--duration S] [--spin-us US] [--config FILE] [--set name=value ...]
 
 It binds UDP 127.0.0.1:PORT, waits for the companion's HEARTBEAT (companion/hw_hil.py), then
 repeats: send the observation at hardware time t (the sensor records that arrived by t, the
@@ -39,8 +39,10 @@ latitude that does not exist here. So:
     ODOMETRY: float32 local-frame pose (q = yaw about the wall normal) and body twist; it is
     the last message of an observation, so it also ends the step; the true chamber pressure
     is HIL_SENSOR id 1 (diff_pressure).
-float32 on the wire is the only difference from the in-process runner (sitl/runner.py, same
-plant, sensors and seeds): metrics agree to rounding (tests/test_sitl_process.py).
+The codec is sitl/hil_codec.py; the in-process runner (sitl/runner.py, same plant, sensors and
+seeds) passes its records and commands through the same codec, so both paths give the
+estimator the same numbers and the metrics agree to the float32 of the truth
+(tests/test_sitl_process.py).
 """
 
 from __future__ import annotations
@@ -61,14 +63,13 @@ import numpy as np
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-from companion.hw_hil import HIL_DIFF_PRESSURE, HIL_IMU_FIELDS, NAN21, SYSID_SITL, us  # noqa: E402
+from companion.hw_hil import HIL_DIFF_PRESSURE, NAN21, SYSID_SITL, default_spin_s, us  # noqa: E402
 from companion.mcaplog import McapLog  # noqa: E402
-from companion.messages import (EncoderMeasurement, ImuMeasurement, PressureMeasurement,  # noqa: E402
-                                UwbMeasurement)
 from companion.model import RobotModel  # noqa: E402
 from companion.params import Params  # noqa: E402
 from companion.suction import SuctionController  # noqa: E402
 from sitl.plant import Plant  # noqa: E402
+from sitl.hil_codec import encode_record  # noqa: E402
 from sitl.runner import TRUTH_FIELDS  # noqa: E402
 from sitl.sensors import SensorSuite  # noqa: E402
 
@@ -78,30 +79,6 @@ EXIT_NO_COMPANION = 3
 
 class Interrupted(Exception):
     """Raised by the SIGINT/SIGTERM handler to leave a blocking wait at once."""
-
-
-def encode_record(rec) -> list:
-    """The HIL message(s) for one sensor record."""
-    t = us(rec.t_s)
-    if isinstance(rec, ImuMeasurement):
-        return [mavlink.MAVLink_hil_sensor_message(
-            t, rec.accel_x_mps2, rec.accel_y_mps2, rec.accel_z_mps2, 0.0, 0.0, rec.yaw_rate_rps,
-            math.cos(rec.yaw_rad), -math.sin(rec.yaw_rad), 0.0, 0.0, 0.0, 0.0, 0.0, HIL_IMU_FIELDS, 0)]
-    if isinstance(rec, PressureMeasurement):
-        return [mavlink.MAVLink_hil_sensor_message(t, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0.0, rec.dp_pa / 100.0,
-                                                   0.0, 0.0, HIL_DIFF_PRESSURE, 0)]
-    if isinstance(rec, UwbMeasurement):
-        cov = list(NAN21)
-        if math.isfinite(rec.sigma_m):
-            cov[0] = rec.sigma_m ** 2
-        out = [mavlink.MAVLink_vision_position_estimate_message(t, rec.x_m, rec.y_m, 0.0, 0.0, 0.0, 0.0, cov)]
-        if math.isfinite(rec.vx_mps) and math.isfinite(rec.vy_mps):
-            out.append(mavlink.MAVLink_vision_speed_estimate_message(t, rec.vx_mps, rec.vy_mps, 0.0,
-                                                                     [float("nan")] * 9))
-        return out
-    if isinstance(rec, EncoderMeasurement):
-        return [mavlink.MAVLink_wheel_distance_message(t, 2, [rec.omega1_rps, rec.omega2_rps] + [0.0] * 14)]
-    raise TypeError(f"no HIL message for {type(rec).__name__}")
 
 
 def load_params(args) -> tuple[Params, tuple[float, float, float], str]:
@@ -134,7 +111,7 @@ class SitlServer:
     def __init__(self, p: Params, start=(1.0, 1.0, math.pi / 2), *, port: int = 14560,
                  speedup: float = 0.0, log_path: str | Path | None = None, timeout_s: float = 2.0,
                  connect_timeout_s: float = 30.0, duration_s: float | None = None, name: str = "sitl",
-                 spin_s: float = 0.0, say=lambda s: print(f"sitl: {s}", file=sys.stderr, flush=True)) -> None:
+                 spin_s: float | None = None, say=lambda s: print(f"sitl: {s}", file=sys.stderr, flush=True)) -> None:
         self.p, self.start, self.speedup = p, start, speedup
         self.timeout_s, self.connect_timeout_s, self.duration_s = timeout_s, connect_timeout_s, duration_s
         self.say, self.name, self.log_path = say, name, log_path
@@ -146,7 +123,7 @@ class SitlServer:
         self.rx = mavlink.MAVLink(None)
         self.rx.robust_parsing = True
         self.peer = None
-        self.spin_s = spin_s
+        self.spin_s = default_spin_s() if spin_s is None else spin_s  # busy-poll before select()
         self._stop = False
         self.steps = 0
         self.end_reason = ""
@@ -187,6 +164,7 @@ class SitlServer:
             except BlockingIOError:
                 if time.monotonic() >= spin_end:
                     break
+                os.sched_yield()  # busy-wait, but hand the CPU to anyone runnable (companion/hw_hil.py)
             except OSError:
                 break
         if not select.select([self.sock], [], [], max(0.0, timeout_s))[0]:
@@ -338,6 +316,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--timeout", type=float, default=2.0, help="companion silence (s, wall) that ends the run")
     ap.add_argument("--connect-timeout", type=float, default=30.0, help="wait this long for the companion")
     ap.add_argument("--duration", type=float, help="end after this much sim time (s)")
+    ap.add_argument("--spin-us", type=float, help="busy-poll the socket this long (us) before sleeping in "
+                    "each lockstep wait (default: 500 with two or more CPUs, else 0; companion/hw_hil.py "
+                    "default_spin_s says why)")
     ap.add_argument("--config", type=Path, help="TOML parameter file (as the companion's)")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE")
     return ap
@@ -352,7 +333,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     speedup = 0.0 if str(args.speedup).lower() in ("0", "max") else float(args.speedup)
     srv = SitlServer(p, start, port=args.port, speedup=speedup, log_path=args.log, timeout_s=args.timeout,
-                     connect_timeout_s=args.connect_timeout, duration_s=args.duration, name=name)
+                     connect_timeout_s=args.connect_timeout, duration_s=args.duration, name=name,
+                     spin_s=None if args.spin_us is None else max(0.0, args.spin_us) * 1e-6)
     signal.signal(signal.SIGINT, srv.on_signal)
     signal.signal(signal.SIGTERM, srv.on_signal)
     print(f"sitl: listening on 127.0.0.1:{srv.port}", file=sys.stderr, flush=True)

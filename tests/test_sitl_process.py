@@ -21,7 +21,8 @@ from companion.params import Params
 from sitl.lockstep_check import COMPARED, compare, run_lockstep, start_sitl
 from sitl.runner import run
 from sitl.scenario import load
-from sitl.sitl_process import encode_record, mavlink
+from sitl.hil_codec import WireCodec, encode_record
+from sitl.sitl_process import mavlink
 
 
 @pytest.fixture
@@ -63,7 +64,7 @@ def test_wire_codec_round_trip():
     assert decode_record(rx.parse_buffer(encode_record(recs[3])[0].pack(mav))[0]).omega1_rps == 1.0 / 3.0
 
 
-def test_lockstep_truth_mode_matches_in_process_and_runs_20x(procs):
+def test_lockstep_truth_mode_matches_in_process(procs):
     scn = load("paper_straight")
     sets = ["estimator=truth"]
     p = scn.make_params().with_assignments(sets)
@@ -73,15 +74,32 @@ def test_lockstep_truth_mode_matches_in_process_and_runs_20x(procs):
     assert proc.wait(10) == 0  # the goodbye ends the simulator at once
     assert not got["lost"] and got["ticks"] == 3000
     assert compare(ref, got) < 1e-6, {k: (ref[k], got[k]) for k in COMPARED}
-    # ~29x on an idle 2-CPU machine (python -m sitl.lockstep_check); the bound here leaves room
-    # for the other test worker sharing the CPUs under pytest -n 2
-    assert got["speedup"] >= 12.0, got["speedup"]
+    # speed is measured by bench/bench_lockstep.py, not asserted here
 
 
-def test_lockstep_ekf_matches_in_process_within_float32_rounding(procs):
-    """With the estimator in the loop, float32 on the wire moves the metrics by ~0.5 %: the
-    in-process runner moves by as much when only its sensor records pass through the wire's
-    codec (measured here), so that is the rounding, not a different code path."""
+def test_in_process_wire_codec_is_bit_identical_to_the_mavlink_round_trip():
+    """sitl/runner.py rounds its records as the link would (WireCodec.record, ~3 us); the real
+    codec (encode_record -> pymavlink pack/parse -> decode_record) must give the same bits."""
+    import numpy as np
+    from companion.messages import EncoderMeasurement, ImuMeasurement, PressureMeasurement, UwbMeasurement
+    w, rng = WireCodec(), np.random.default_rng(3)
+    for k in range(2000):
+        t = float(rng.uniform(0.0, 600.0))
+        v = [float(x) for x in rng.normal(0.0, 4.0, 5)]
+        r = [ImuMeasurement(t, *v), PressureMeasurement(t, abs(v[0]) * 2000.0),
+             UwbMeasurement(t, v[0], v[1], sigma_m=abs(v[2]) / 10.0),
+             UwbMeasurement(t, v[0], v[1], v[2], v[3]), EncoderMeasurement(t, v[0], v[1])][k % 5]
+        assert repr(w.record(r)) == repr(w.roundtrip(r)), r
+    assert w.time(0.35000000000000003) == 0.35
+    assert w.pose(0.2, 0.1, 1.0) != (0.2, 0.1, 1.0)  # float32 on the wire
+    assert w.pose(0.2, 0.1, 1.0) == pytest.approx((0.2, 0.1, 1.0), abs=1e-7)
+
+
+def test_lockstep_ekf_matches_in_process(procs):
+    """With the estimator in the loop a 1e-7 difference can flip a gating decision, so the two
+    paths only agree because the in-process runner feeds its estimator the wire's numbers
+    (sitl/hil_codec.py): the same records, times and initial pose. What is left is the float32
+    of the truth the metrics are computed on."""
     scn = load("paper_straight")
     sets = ["estimator=ekf"]
     p = scn.make_params().with_assignments(sets)
@@ -90,12 +108,7 @@ def test_lockstep_ekf_matches_in_process_within_float32_rounding(procs):
     got = run_lockstep(scn, p, port)
     assert proc.wait(10) == 0
     assert not got["lost"] and got["ticks"] == 3000
-    for k in ("lateral_rms_m", "heading_rms_deg", "lateral_max_m", "lateral_rms_tail_m", "heading_rms_tail_deg"):
-        assert got[k] == pytest.approx(ref[k], rel=0.02), k
-    for k in ("settling_time_s", "overshoot_m"):
-        assert (got[k] is None) == (ref[k] is None), k
-    if ref["settling_time_s"] is not None:
-        assert got["settling_time_s"] == pytest.approx(ref["settling_time_s"], abs=0.2)
+    assert compare(ref, got) < 1e-6, {k: (ref[k], got[k]) for k in COMPARED}
 
 
 def test_same_seed_same_log(procs, tmp_path):
