@@ -21,7 +21,13 @@ disables it; by default logs/companion-<UTC time>.mcap.
 
 Time: the control loop runs on hardware time (``Hardware.now``); the link (heartbeat,
 telemetry rates, protocol timeouts, GCS failsafe) on the monotonic wall clock. With a
-lockstep (simulated) hardware, ``--speedup N`` runs N control ticks per wall period.
+lockstep (simulated) hardware, ``--speedup N`` runs N control ticks per wall period, and with
+N > 1 simulated time stands still while the vehicle is idle (not driving a plan, no failsafe
+acting): a ground station's round trips take wall time, and at 50 ticks a period that wall
+time would become a machine-dependent stretch of simulated time before the mission starts and
+after it ends. So a mission flown faster than real time starts at the same simulated instant
+whatever the ground station's timing, and the same seed gives the same log. At N = 1 (a
+robot's time) time always runs.
 """
 
 from __future__ import annotations
@@ -114,6 +120,8 @@ class Companion:
         self._tick_n = 0
         self._last_err = None
         self.speedup = max(1, int(speedup)) if hw.lockstep else 1
+        self.hold_time_while_idle = self.speedup > 1  # the module docstring says why
+        self._keepalive_at = 0.0
         self.events: list[tuple[float, str, str]] = []
         self._log_cb = log
         self.armed = False
@@ -200,6 +208,11 @@ class Companion:
 
     def _say(self, severity: int, text: str) -> None:
         self.vehicle.statustext(severity, text)
+
+    @property
+    def idle(self) -> bool:
+        """Nothing moves: not driving a plan, and no failsafe acting."""
+        return not (self.armed and self.mode.drives and self.plan is not None) and not self.failsafe_active
 
     @property
     def failsafe_active(self) -> bool:
@@ -359,8 +372,6 @@ class Companion:
         return None
 
     def _stop_driving(self) -> None:
-        if self.plan is not None and self.mode is not modes.RTL:
-            pass
         self.plan = None
         ms = self.vehicle.mission
         if ms.state == STATE_ACTIVE:
@@ -493,8 +504,15 @@ class Companion:
                     break
                 if record_ticks:
                     self.tick_wall.append(now)
+                ticks = 0
                 for _ in range(self.speedup):
+                    if self.hold_time_while_idle and self.idle:
+                        break
                     self.tick()
+                    ticks += 1
+                if not ticks and now >= self._keepalive_at:  # time stands still: keep the link up
+                    self._keepalive_at = now + 0.25
+                    getattr(self.hw, "keepalive", lambda: None)()
                 self.vehicle.poll(now)
                 next_t += period
                 delay = next_t - self.wall_clock()
@@ -539,7 +557,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="JSON file keeping parameters set over MAVLink across restarts "
                          "(default wallclimb-params.json)")
     ap.add_argument("--hardware", help=f"MODULE:FACTORY building the hardware (default {DEFAULT_HARDWARE})")
-    ap.add_argument("--speedup", type=int, default=1, help="control ticks per period with simulated hardware")
+    ap.add_argument("--speedup", type=int, default=1,
+                    help="control ticks per period with simulated hardware; above 1, simulated time "
+                         "stands still while the vehicle is idle, so runs repeat (see the module docstring)")
     ap.add_argument("--duration", type=float, help="stop after this many seconds (wall time)")
     ap.add_argument("--log", default=None, metavar="PATH",
                     help="MCAP log of the companion's own view (default logs/companion-<UTC time>.mcap; "

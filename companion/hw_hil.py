@@ -295,6 +295,12 @@ class HilHardware:
         self._t_lost = t_before
         self._t = t_before + dt_s
 
+    def keepalive(self) -> None:
+        """A HEARTBEAT while the companion holds simulated time still (companion/app.py): the
+        simulator counts it as not silent, and resends its observation."""
+        self._hello()
+        self._receive(0.0)  # take (and drop) the resent observation
+
     def close(self) -> None:
         """Tell the simulator we are done (it then closes its log and exits)."""
         if self.sock.fileno() >= 0:

@@ -17,6 +17,12 @@
 
 Every wait is bounded (``--timeout`` of wall time in all); both processes are killed on any
 exit path. Exit status 0 when the mission completed.
+
+Repeatable: the companion runs faster than real time (``--speedup`` max: 50 ticks per wall
+period) and then holds simulated time still while the vehicle is idle (companion/app.py), so
+the mission starts at sim time 0 and the logs end where it completes: the same seed and plan
+give the same SITL log, and the same companion log but for its UTC epoch
+(tests/test_sitl_process.py). At ``--speedup 1`` time runs as a robot's does.
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ runs as fast as the two processes answer; N paces at N x real time.
 
 Defined ends (each closes the MCAP log, with a run-end event saying why, exit status 0):
 the companion says goodbye (HEARTBEAT system_status MAV_STATE_POWEROFF), the companion is
-silent for ``--timeout`` s of wall time (killed, hung), ``--duration`` of sim time is reached,
+silent (neither an answer nor a HEARTBEAT) for ``--timeout`` s of wall time (killed, hung), ``--duration`` of sim time is reached,
 a plant event ends the run (detached, tipped, slid: STATUSTEXT to the companion first), or
 SIGINT/SIGTERM. No companion within ``--connect-timeout``: exit status 3, no log.
 
@@ -258,8 +258,9 @@ class SitlServer:
                         elif name == "HEARTBEAT":
                             if m.system_status == mavlink.MAV_STATE_POWEROFF:
                                 bye = True
-                            else:
+                            else:  # alive (it may be holding time still while idle), or reconnecting
                                 self.peer = addr
+                                silent_until = time.monotonic() + self.timeout_s
                                 self._send_all(obs)
                 if bye:
                     reason = "companion said goodbye"

@@ -190,15 +190,64 @@ def test_companion_without_sitl_goes_to_its_estimator_failsafe(procs):
         hw.close()
 
 
-def test_mission_job_end_to_end(tmp_path):
-    """sitl + companion processes, a shipped .plan uploaded over MAVLink, flown to completion."""
-    log = tmp_path / "job.mcap"
+def test_an_idle_companion_faster_than_real_time_holds_time_and_keeps_the_simulator(procs):
+    """At speedup > 1 time stands still while nothing drives (companion/app.py); its HEARTBEATs
+    keep a simulator with a 0.5 s silence timeout running meanwhile."""
+    from companion.app import Companion
+    from companion.mavlink.params_protocol import ParamStore
+    from mavlink_support import free_udp_port
+    proc, port = _sitl(procs, scenario=None, sets=["estimator=truth"], timeout_s=0.5)
+    store = ParamStore(Params(estimator="truth"), None)
+    hw = HilHardware(store.params, ("127.0.0.1", port))
+    app = Companion(store, hw, f"udpin:127.0.0.1:{free_udp_port()}", speedup=50)
+    try:
+        app.run(duration_s=1.5)
+        assert hw.now() == 0.0 and proc.poll() is None  # 1.5 s of wall time, none simulated
+        app.hold_time_while_idle = False
+        app._stop = False
+        app.run(duration_s=0.2)
+        assert hw.now() > 0.5  # at 50 ticks a period, time runs when asked to
+    finally:
+        app.close()
+        hw.close()
+    assert proc.wait(10) == 0
+
+
+def _mission_job(log, seed=4):
     r = subprocess.run([sys.executable, "-m", "sitl.mission_job", "--plan", "paper_straight", "--log", str(log),
-                        "--timeout", "50"], capture_output=True, text=True, timeout=60)
+                        "--seed", str(seed), "--timeout", "50"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert f"log: {log}" in r.stdout
-    res = json.loads(r.stdout[r.stdout.index("{"):r.stdout.rindex("}") + 1])
-    assert res["completed"] and res["items_reached"][-1] == 3
-    assert res["companion_exit"] == 0 and res["sitl_exit"] == 0
-    msgs, events = _log_summary(log)
-    assert events[-1].startswith("run end") and sum(t == "/truth" for t, _l, _d in msgs) > 1000
+    return json.loads(r.stdout[r.stdout.index("{"):r.stdout.rindex("}") + 1])
+
+
+def _relative(msgs):
+    """Messages with log_time from the first one, and the absolute timestamps of the foxglove
+    JSON messages (Log, FrameTransform, PoseInFrame) dropped: the companion's times carry the
+    UTC epoch of its start (companion/app.py)."""
+    t0 = msgs[0][1]
+    out = []
+    for topic, lt, data in msgs:
+        if data[:13] == b'{"timestamp":' or data[:14] == b'{"timestamp": ':
+            data = {k: v for k, v in json.loads(data).items() if k != "timestamp"}
+        out.append((topic, lt - t0, data))
+    return out
+
+
+def test_mission_job_end_to_end_and_repeatable(tmp_path):
+    """sitl + companion processes, a shipped .plan uploaded over MAVLink, flown to completion;
+    twice with the same seed: the same logs (the companion holds simulated time still while it
+    is idle, so the ground station's wall-clock round trips do not become simulated time)."""
+    runs = []
+    for k in range(2):
+        log = tmp_path / f"job{k}.mcap"
+        res = _mission_job(log)
+        assert res["completed"] and res["items_reached"][-1] == 3
+        assert res["companion_exit"] == 0 and res["sitl_exit"] == 0
+        msgs, events = _log_summary(log)
+        assert events[-1].startswith("run end") and sum(t == "/truth" for t, _l, _d in msgs) > 1000
+        with open(res["companion_log"], "rb") as f:
+            comp = [(ch.topic, m.log_time, m.data) for _s, ch, m in make_reader(f).iter_messages()]
+        runs.append((msgs, _relative(comp)))
+    assert runs[0][0] == runs[1][0]  # the simulator's log, byte for byte per message
+    assert len(runs[0][1]) > 1000 and runs[0][1] == runs[1][1]  # the companion's, but for its epoch
