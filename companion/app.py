@@ -589,7 +589,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[{sev}] {text}", file=sys.stderr, flush=True)
 
     store = ParamStore(params, pfile, warn=lambda s: log("warning", s))
-    hw = load_hardware(hwspec, store.params)
+    try:
+        hw = load_hardware(hwspec, store.params)
+    except (ImportError, AttributeError, OSError, RuntimeError, ValueError) as e:
+        # a missing module or driver, a serial port that will not open, no simulator answering
+        print(f"companion: hardware {hwspec}: {e}", file=sys.stderr)
+        return 2
     logarg = args.log if args.log is not None else extra.get("log")
     mcap = None
     if logarg != "off":

@@ -1,7 +1,9 @@
 """The hardware boundary: what the companion reads from and writes to the robot.
 
-The companion never imports sitl/: it runs against any object with this shape. The
-simulator's implementation is sitl/companion_sim.py; a real robot's drivers will be another.
+The companion never imports sitl/: it runs against any object with this shape. Three exist:
+the simulator in the companion's own process (sitl/companion_sim.py), the simulator as its
+own process over MAVLink HIL (companion/hw_hil.py), and the real robot's drivers composed
+with the estimator (companion/hw_robot.py).
 """
 
 from __future__ import annotations
@@ -21,8 +23,12 @@ class HardwareSample:
 
 class Hardware(Protocol):
     #: True when hardware time advances only in step() (a simulator): the companion may then
-    #: run it faster than real time. False for a real robot (step() only waits).
+    #: run it faster than real time. False for a real robot: time passes on its own, the
+    #: companion's loop paces itself on the wall clock, and step() returns at once.
     lockstep: bool
+
+    # Optional: keepalive() -- called about every 0.25 s while a lockstep companion holds
+    # simulated time still (companion/app.py), so a simulator does not take it for gone.
 
     def now(self) -> float:
         """Hardware time, s."""
@@ -34,4 +40,4 @@ class Hardware(Protocol):
         """Sprocket speed and fan speed commands (held until the next write)."""
 
     def step(self, dt_s: float) -> None:
-        """Advance (lockstep) or let pass (real) dt_s of hardware time."""
+        """Advance dt_s of hardware time (lockstep); nothing on a real robot."""

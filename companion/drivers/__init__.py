@@ -1,8 +1,9 @@
 """Drivers for the robot's real devices, behind the companion's hardware boundary.
 
 Each driver turns a device's byte stream (or register map) into companion.messages records;
-a real-robot Hardware implementation (companion/hardware.py) composes them with the
-estimator, as companion/hw_hil.py does for the simulator. They never import sitl/.
+RobotHardware in companion/hw_robot.py is the real robot's Hardware (companion/hardware.py):
+it composes them with the estimator, as companion/hw_hil.py does for the simulator
+(``companion --hardware companion.hw_robot:make_hardware``). They never import sitl/.
 
 What a driver looks like to that composition (structural protocols, nothing to inherit):
   SensorDriver   fileno() for select, measurements(timeout_s) -> records (UwbMeasurement,

@@ -1,0 +1,260 @@
+"""The real robot's Hardware (companion/hw_robot.py): a UWB tag through a pseudo-terminal, a
+scripted IMU on a pipe, fake actuators; the companion's loop on it in real time."""
+
+from __future__ import annotations
+
+import math
+import os
+import select
+import time
+
+import pytest
+
+from companion.drivers import nlink
+from companion.drivers.nlink import TagFrame0, encode_tag_frame0
+from companion.hw_robot import MissingDriverError, RobotHardware, make_hardware, parse_serial
+from companion.messages import Health, ImuMeasurement, PressureMeasurement, TrackCommand
+from companion.params import Params
+
+X0, Y0, PSI0 = 1.10, 0.95, math.pi / 2  # where the robot stands
+GUESS = (1.0, 1.0, math.pi / 2)  # the estimator's initial pose
+
+
+class FakeClock:
+    def __init__(self, t: float = 1000.0) -> None:
+        self.t = t
+
+    def __call__(self) -> float:
+        return self.t
+
+
+class ScriptedSensor:
+    """A SensorDriver giving the records pushed into it; a pipe makes its fileno() real."""
+
+    def __init__(self) -> None:
+        self.r, self.w = os.pipe()
+        os.set_blocking(self.r, False)
+        self.queue: list = []
+        self.closed = False
+
+    def push(self, rec) -> None:
+        self.queue.append(rec)
+        os.write(self.w, b"x")
+
+    def fileno(self) -> int:
+        return self.r
+
+    def measurements(self, timeout_s: float = 0.0) -> list:
+        if self.closed or not select.select([self.r], [], [], timeout_s)[0]:
+            return []
+        os.read(self.r, 4096)
+        out, self.queue = self.queue, []
+        return out
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            os.close(self.r)
+            os.close(self.w)
+
+
+class FakeTracks:
+    def __init__(self) -> None:
+        self.calls: list[tuple[float, float]] = []
+        self.stopped = 0
+        self.fail = False
+
+    def set_speeds(self, omega1_rps: float, omega2_rps: float) -> None:
+        if self.fail:
+            raise OSError(5, "motor controller: I/O error")
+        self.calls.append((omega1_rps, omega2_rps))
+
+    def stop(self) -> None:
+        self.stopped += 1
+
+
+class FakeFan:
+    def __init__(self) -> None:
+        self.calls: list[float] = []
+        self.fail = False
+
+    def set_rpm(self, rpm: float) -> None:
+        if self.fail:
+            raise OSError(19, "fan ESC: no such device")
+        self.calls.append(rpm)
+
+
+def stationary_imu(p: Params, t_s: float) -> ImuMeasurement:
+    gc = p.g * math.cos(math.radians(p.gamma_deg))  # gravity in the wall plane
+    return ImuMeasurement(t_s, PSI0, 0.0, gc * math.sin(PSI0), gc * math.cos(PSI0),
+                          -p.g * math.sin(math.radians(p.gamma_deg)))
+
+
+def tag_frame(system_time_ms: int) -> bytes:
+    return encode_tag_frame0(TagFrame0(
+        id=0, role=nlink.ROLE_TAG, pos_m=(X0, Y0, 0.0), vel_mps=(0.0, 0.0, 0.0), dis_m=(0.0,) * 8,
+        gyro_rps=(0.0, 0.0, 0.0), acc_mps2=(0.0, 0.0, 0.0), angle_deg=(0.0, 0.0, 0.0),
+        quaternion=(1.0, 0.0, 0.0, 0.0), local_time_ms=system_time_ms, system_time_ms=system_time_ms,
+        eop_m=(0.05, 0.05, 0.1), voltage_v=4.9))
+
+
+@pytest.fixture
+def pty():
+    master, slave = os.openpty()
+    nlink.configure_raw(master)
+    yield master, os.ttyname(slave)
+    os.close(master)
+    os.close(slave)
+
+
+def build(p: Params | None = None, clock=time.monotonic, sensors=None, **kw):
+    p = p or Params()
+    tracks, fan = FakeTracks(), FakeFan()
+    sensors = sensors if sensors is not None else [ScriptedSensor()]
+    hw = RobotHardware(p, sensors, tracks, fan, GUESS, clock=clock, **kw)
+    return hw, sensors, tracks, fan
+
+
+def test_uwb_over_a_pty_and_imu_give_the_position(pty):
+    master, slave_name = pty
+    p, clock = Params(), FakeClock()
+    uwb = nlink.SerialReader(slave_name, clock=clock)
+    imu, gauge = ScriptedSensor(), ScriptedSensor()
+    hw, _, _, _ = build(p, clock, [uwb, imu, gauge])
+    s = hw.read()
+    assert s.t_s == 0.0 and s.dp_pa == 0.0  # before any gauge reading: no suction assumed
+    dev_ms0 = 777_000  # the tag's own clock
+    for k in range(100):  # 2 s at 50 Hz
+        clock.t += 0.02
+        os.write(master, tag_frame(dev_ms0 + 20 * k))
+        imu.push(stationary_imu(p, clock.t - 0.005))
+        gauge.push(PressureMeasurement(clock.t - 0.01, 2500.0 + k))
+        assert select.select([uwb.fileno()], [], [], 1.0)[0]  # the pty has passed the bytes on
+        s = hw.read()
+    assert s.t_s == pytest.approx(2.0)
+    assert s.estimate.x_m == pytest.approx(X0, abs=0.02) and s.estimate.y_m == pytest.approx(Y0, abs=0.02)
+    assert s.estimate.psi_rad == pytest.approx(PSI0, abs=math.radians(2.0))
+    assert s.estimate.health != Health.FAILED  # DEGRADED: no encoders here
+    assert s.dp_pa == 2599.0 and hw.gauge_t_s == pytest.approx(1.99)  # the freshest, in hardware time
+    assert hw.estimator.stats["uwb_fused"] >= 90 and hw.errors == {"sensor": 0, "tracks": 0, "fan": 0}
+    clock.t += 0.6  # the gauge falls silent: its last reading is no evidence any more
+    assert hw.read().dp_pa == 0.0
+    hw.close()
+    assert uwb.fd == -1 and imu.closed and gauge.closed
+
+
+def test_write_reaches_the_drivers_and_survives_their_errors():
+    clock = FakeClock()
+    hw, _, tracks, fan = build(clock=clock, actuator_recover_s=0.5)
+    hw.write(TrackCommand(0.0, 1.5, -0.5), 12000.0)
+    assert tracks.calls == [(1.5, -0.5)] and fan.calls == [12000.0] and hw.cmd == (1.5, -0.5, 12000.0)
+    assert hw.read().estimate.health != Health.FAILED
+    tracks.fail = True
+    clock.t += 0.01
+    hw.write(TrackCommand(0.01, 2.0, 2.0), 13000.0)  # must not raise
+    assert fan.calls[-1] == 13000.0  # the fan still gets its set-point
+    assert hw.errors["tracks"] == 1 and hw.last_error[1] == "tracks" and isinstance(hw.last_error[2], OSError)
+    assert hw.fault == ("tracks",) and hw.read().estimate.health == Health.FAILED  # not under control
+    tracks.fail = False
+    clock.t += 0.01
+    hw.write(TrackCommand(0.02, 0.0, 0.0), 13000.0)
+    assert hw.read().estimate.health == Health.FAILED  # held until writes have worked a while
+    clock.t += 0.6
+    hw.write(TrackCommand(0.62, 0.0, 0.0), 13000.0)
+    assert hw.fault == () and hw.read().estimate.health != Health.FAILED
+    fan.fail = True
+    hw.write(TrackCommand(0.63, 0.5, 0.5), 14000.0)
+    assert tracks.calls[-1] == (0.5, 0.5) and hw.errors["fan"] == 1 and hw.fault == ("fan",)
+    assert hw.cmd == (0.5, 0.5, 14000.0)
+
+    class Unplugged(ScriptedSensor):
+        def measurements(self, timeout_s=0.0):
+            raise OSError(5, "Input/output error")
+
+    bad = Unplugged()
+    hw2, _, _, _ = build(clock=clock, sensors=[bad])
+    s = hw2.read()
+    assert hw2.errors["sensor"] == 1 and s.estimate.health != Health.FAILED  # the estimator judges silence
+    hw2.close()
+
+
+def test_close_stops_the_tracks_and_leaves_the_fan():
+    hw, (imu,), tracks, fan = build()
+    hw.write(TrackCommand(0.0, 1.0, 1.0), 15000.0)
+    hw.close()
+    hw.close()  # idempotent
+    assert tracks.stopped == 1 and imu.closed
+    assert fan.calls == [15000.0]  # never set to 0 (nor touched at all) by close
+    tracks_fail = FakeTracks()
+
+    def broken_stop():
+        raise OSError(5, "gone")
+    tracks_fail.stop = broken_stop
+    hw = RobotHardware(Params(), [], tracks_fail, FakeFan(), GUESS)
+    hw.close()  # must not raise
+    assert hw.errors["tracks"] == 1
+
+
+def test_companion_loop_paces_on_the_wall_clock():
+    from companion.app import Companion
+    from companion.mavlink.params_protocol import ParamStore
+    from mavlink_support import free_udp_port
+    store = ParamStore(Params(), None)
+    hw, (imu,), tracks, fan = build(store.params)
+    assert hw.lockstep is False
+    app = Companion(store, hw, f"udpin:127.0.0.1:{free_udp_port()}")
+    try:
+        t0, t_hw0 = time.monotonic(), hw.now()
+        app.run(duration_s=0.3, record_ticks=True)
+        wall_s = time.monotonic() - t0
+        assert 0.28 <= wall_s < 1.0
+        n = len(app.tick_wall)
+        assert 20 <= n <= 40, n  # ~30 ticks at 100 Hz, not thousands
+        assert 20 <= len(tracks.calls) <= 42  # each tick writes, plus the safe state
+        assert hw.now() - t_hw0 == pytest.approx(wall_s, abs=0.02)  # hardware time is real time
+        assert tracks.calls[-1] == (0.0, 0.0) and fan.calls[-1] > 0.0  # safe state: fan holding
+    finally:
+        app.close()
+    assert tracks.stopped == 1 and imu.closed and fan.calls[-1] > 0.0
+
+
+def test_make_hardware_names_what_is_missing(monkeypatch, pty):
+    monkeypatch.delenv("WALLCLIMB_UWB", raising=False)
+    with pytest.raises(MissingDriverError) as e:
+        make_hardware(Params())
+    msg = str(e.value)
+    for what in ("UWB", "WALLCLIMB_UWB", "IMU", "pressure gauge", "track motor", "fan"):
+        assert what in msg, what
+    master, slave_name = pty
+    monkeypatch.setenv("WALLCLIMB_UWB", f"{slave_name}:115200")
+    with pytest.raises(MissingDriverError) as e:
+        make_hardware(Params(), imu=ScriptedSensor())
+    assert [m.split(" ")[0] for m in e.value.missing] == ["chamber", "track", "fan"]
+    # with doubles for what does not exist yet, it builds on the real UWB driver
+    hw = make_hardware(Params(), imu=ScriptedSensor(), gauge=ScriptedSensor(), tracks=FakeTracks(),
+                       fan=FakeFan())
+    try:
+        assert isinstance(hw.sensors[0], nlink.SerialReader) and hw.sensors[0].path == slave_name
+        assert hw.read().t_s >= 0.0
+    finally:
+        hw.close()
+    assert parse_serial("/dev/ttyUSB0") == ("/dev/ttyUSB0", 921600)
+    assert parse_serial("/dev/ttyUSB0:115200") == ("/dev/ttyUSB0", 115200)
+
+
+def test_a_robot_has_no_truth(monkeypatch):
+    p = Params(estimator="truth")
+    with pytest.raises(ValueError, match="no truth"):
+        RobotHardware(p, [], FakeTracks(), FakeFan(), GUESS)
+    monkeypatch.setenv("WALLCLIMB_UWB", "/nonexistent/tty")
+    with pytest.raises(ValueError, match="no truth"):  # refused before any device is opened
+        make_hardware(p, imu=ScriptedSensor(), gauge=ScriptedSensor(), tracks=FakeTracks(), fan=FakeFan())
+
+
+def test_never_imports_sitl():
+    import ast
+    import companion.hw_robot as m
+    tree = ast.parse(open(m.__file__).read())
+    names = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
+    names += [n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
+    assert not [n for n in names if n == "sitl" or n.startswith("sitl.")]
