@@ -59,31 +59,48 @@ def slip_length_for_force(force: float, s0: float, fn: float, w: float, mu: floa
                           iters: int = 8) -> tuple[float, bool]:
     """The slip length a (m) at which a turning track delivers tractive force ``force``
     (N), and whether the force had to be limited to use_max mu F_N (saturated).
-    F_x(a) is monotonic in a: Newton's method from a0 (warm start: last tick's a)."""
+
+    |F_x| = mu F_N h(|a|) / l with h(x) = x [asinh(u/x)] rising from 0 to l, infinitely
+    steep at 0 and flat far out, and the sign of a is known from the force's. Plain Newton on
+    the signed a fell into a 2-cycle between a = +-l/2 there (F_x +-16 N asked -6.5 N: the
+    inner track's sprocket command then jumped 2.6 <-> 0.3 rad/s every tick on the paper's
+    circle). So: Newton on x = |a| from the warm start |a0|, kept inside a bracket that
+    every evaluation narrows (bisection when a step leaves it): it cannot leave the root's
+    side of zero, and converges from any start."""
     if fn <= 0.0 or w == 0.0:
         return 0.0, force != 0.0
     cap = use_max * mu * fn
     sat = abs(force) > cap
     f = max(min(force, cap), -cap)
+    if f == 0.0:
+        return 0.0, sat
     sg = 1.0 if w > 0.0 else -1.0
     lo, hi = s0 - 0.5 * l, s0 + 0.5 * l
-    k = -mu * fn * sg / l
-    a = a0
+    k = -mu * fn * sg / l  # F_x = k a [asinh(u / |a|)]
+    target = abs(f / k)  # h(x) = target, 0 < target < use_max * l
+    sign = 1.0 if f * k > 0.0 else -1.0
+    x_lo, x_hi = 0.0, math.inf  # h(x_lo) < target < h(x_hi)
+    # warm start, or a cold guess (h'(x) is about 4 where most forces sit)
+    x = abs(a0) if abs(a0) > 1e-4 * l else 0.25 * target
     for _ in range(iters):
-        aa = max(abs(a), 1e-9)
-        r_lo, r_hi = math.sqrt(a * a + lo * lo), math.sqrt(a * a + hi * hi)
-        ash = math.asinh(hi / aa) - math.asinh(lo / aa)
-        g = k * a * ash - f
-        dg = k * (ash - (hi / r_hi - lo / r_lo))
-        if dg == 0.0:
+        r_lo, r_hi = math.sqrt(x * x + lo * lo), math.sqrt(x * x + hi * hi)
+        ash = math.asinh(hi / x) - math.asinh(lo / x)
+        g = x * ash - target
+        if g < 0.0:
+            x_lo = x
+        else:
+            x_hi = x
+        dg = ash - (hi / r_hi - lo / r_lo)  # h'(x) > 0
+        # Newton in ln x: the root spans decades (a ~ 1e-4 m at small forces, ~l near the
+        # cap), and a step in ln x never crosses zero.
+        x_new = x * math.exp(max(min(-g / (x * dg), 4.0), -4.0)) if dg > 0.0 else x
+        if abs(x_new - x) < 1e-10 * l:
+            x = x_new
             break
-        step = g / dg
-        # The force saturates like asinh: damp steps that would overshoot far.
-        lim = 0.5 * l + abs(a)
-        a -= max(min(step, lim), -lim)
-        if abs(step) < 1e-10:
-            break
-    return a, sat
+        if not x_lo < x_new < x_hi:  # the step left the bracket: bisect it (in ln x)
+            x_new = math.sqrt(x_lo * x_hi) if x_lo > 0.0 else 0.5 * x_hi
+        x = x_new
+    return sign * x, sat
 
 
 def s0_for_lateral_force(f_req: float, a1: float, a2: float, fn1: float, fn2: float, w: float,

@@ -51,6 +51,25 @@ def test_slip_length_inverts_the_force(force, w):
     assert track_forces(a, 0.04, N, w, MU, MU_T, L)[0] == pytest.approx(force, abs=1e-6)
 
 
+def test_slip_length_converges_from_any_start_and_never_cycles():
+    """Plain Newton on the signed slip length fell into a 2-cycle a = +-l/2 (F_x +-16 N where
+    -6.5 N was asked) on the paper's circle, and the inner track's sprocket command jumped
+    2.6 <-> 0.3 rad/s every tick; the bracketed Newton in ln|a| converges from any start."""
+    mu, fn, s0, w = 19.42 / 0.95 / 35.9, 35.9, -0.0927, 0.206  # the case logged on the circle
+    for a0 in (0.14, -0.14, 0.0, 1e-6, 5.0, -5.0):
+        a, _ = slip_length_for_force(-6.517, s0, fn, w, mu, L, a0, 0.95, 40)
+        assert track_forces(a, s0, fn, w, mu, mu, L)[0] == pytest.approx(-6.517, abs=1e-9), a0
+    a, _ = slip_length_for_force(-6.517, s0, fn, w, mu, L, 0.14, 0.95, 4)  # the loop's budget
+    a2, _ = slip_length_for_force(-6.517, s0, fn, w, mu, L, a, 0.95, 4)  # next tick, warm
+    assert track_forces(a2, s0, fn, w, mu, mu, L)[0] == pytest.approx(-6.517, abs=1e-6)
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        fn, s0, w = rng.uniform(5, 80), rng.uniform(-L / 2, L / 2), rng.choice([-1, 1]) * rng.uniform(0.01, 1)
+        f, a0 = rng.uniform(-0.95, 0.95) * MU * fn, rng.uniform(-1, 1) * rng.choice([0.0, 1e-3, 0.1, 1.0])
+        a, _ = slip_length_for_force(f, s0, fn, w, MU, L, a0, 0.95, 40)
+        assert track_forces(a, s0, fn, w, MU, MU_T, L)[0] == pytest.approx(f, abs=1e-9 * MU * fn)
+
+
 def test_slip_length_saturates_beyond_the_friction_budget():
     a, sat = slip_length_for_force(40.0, 0.0, N, 0.2, MU, L, iters=60)
     assert sat
