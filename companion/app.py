@@ -47,14 +47,14 @@ from companion.hardware import Hardware
 from companion.mavlink import modes
 from companion.mavlink.mission_protocol import (STATE_ACTIVE, STATE_COMPLETE, STATE_NO_MISSION,
                                                 STATE_NOT_STARTED, STATE_PAUSED)
-from companion.mavlink.params_protocol import ParamStore
+from companion.mavlink.params_protocol import ParamStore, param_id_of
 from companion.mavlink.telemetry import VehicleSnapshot
 from companion.mavlink.vehicle import MavlinkVehicle
 from companion.mcaplog import McapLog
 from pymavlink.dialects.v20 import common as _ml  # after companion.mavlink.vehicle: MAVLink 2
 from companion.messages import Health, TrackCommand
 from companion.model import RobotModel
-from companion.params import Params
+from companion.params import ESTIMATOR_SPECS, Params
 from companion.suction import SuctionController
 from companion.trajectory import DrivableReference, make_controller
 from mission.items import MissionError, MissionItem, MissionPlan, build_plan, has_home, waypoint_wall
@@ -161,6 +161,7 @@ class Companion:
         return self.store.params
 
     def _build_controllers(self, p: Params) -> None:
+        self._built_with = p
         self.model = RobotModel(p)
         self.ctrl = make_controller(p, self.model)
         self.suction = SuctionController(p, self.model)
@@ -324,9 +325,16 @@ class Companion:
         return None
 
     def params_changed(self, params: Params) -> None:
+        old = self._built_with
         self._build_controllers(params)
         self._set_log_rate(params)
         self._log("info", "parameters changed: controllers rebuilt")
+        # The estimator lives in the hardware (companion/hw_hil.py, hw_robot.py) and is built
+        # once, with derived constants: say so rather than acknowledge a change that waits.
+        stale = [s.name for s in ESTIMATOR_SPECS if getattr(old, s.name) != getattr(params, s.name)]
+        if stale and getattr(self.hw, "estimator", None) is not None:
+            more = f" (+{len(stale) - 1})" if len(stale) > 1 else ""  # STATUSTEXT: 50 chars
+            self._say(4, f"{param_id_of(stale[0])}{more}: takes effect at restart")
 
     def snapshot(self) -> VehicleSnapshot:
         return self._snap

@@ -212,6 +212,20 @@ def test_param_set_echo_persist_and_refusal(vehicle):
     assert gcs.wait("STATUSTEXT", cond=lambda m: "no_such_param" in m.text) is not None
 
 
+def test_estimator_param_is_stored_and_said_to_wait_for_restart(vehicle):
+    """The EKF lives in the hardware and is built once: a changed EKF parameter is stored and
+    echoed, and a STATUSTEXT says it takes effect at restart (the parameter file keeps it)."""
+    app, gcs, _, pfile = vehicle
+    gcs.drain()
+    gcs.mav.param_set_send(1, 1, b"ekf_delay_s", 0.12, ml.MAV_PARAM_TYPE_REAL32)
+    m = gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "ekf_delay_s")
+    assert m.param_value == pytest.approx(0.12) and app.params.ekf_delay_s == pytest.approx(0.12)
+    st = gcs.wait("STATUSTEXT", cond=lambda m: "ekf_delay_s" in m.text)
+    assert st is not None and "takes effect at restart" in st.text
+    gcs.mav.param_set_send(1, 1, b"ekf_delay_s", 0.1, ml.MAV_PARAM_TYPE_REAL32)
+    gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "ekf_delay_s")
+
+
 def test_params_persist_across_restart(tmp_path):
     pfile = tmp_path / "p.json"
     with running_companion(param_file=pfile) as (app, port):
