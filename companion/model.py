@@ -178,22 +178,25 @@ class RobotModel:
             return 0.0, 0.0, 0.0, 0.0, 0.0
         if s0 is None:
             s0 = self.s0_balance(psi, v, w, fn1 + fn2)
-        # The in-plane gravity along the track at height H loads the lower end: the load's
-        # centroid sits at e (heading up, behind the centre). Approximated as a uniform load
-        # over the contact shifted by e, the closed forms hold with s0 -> s0 + e.
-        e = -self.H * self.G * self.cos_g * math.sin(psi) / (fn1 + fn2)
-        e = max(min(e, self.l / 6.0), -self.l / 6.0)
+        # The in-plane gravity along the track at height H loads the lower end: each track
+        # carries half the pitch moment, so its load centre sits at e_k = M / F_Nk (heading
+        # up, behind the centre; the lighter track's further out), the load linear along it
+        # (the plant's trapezoid, valid to |e_k| = l/6): weight 1 + c_k x, c_k = 12 e_k / l^2.
+        # A uniform load shifted by a common e left s0 off by up to 1 cm where a track
+        # brakes hard in a turn.
+        m_pitch = -0.5 * self.H * self.G * self.cos_g * math.sin(psi)
+        lim, k12 = self.l / 6.0, 12.0 / (self.l * self.l)
+        c1 = k12 * max(min(m_pitch / fn1, lim), -lim) if fn1 > 0.0 else 0.0
+        c2 = k12 * max(min(m_pitch / fn2, lim), -lim) if fn2 > 0.0 else 0.0
         f_base = self.G * self.cos_g * math.cos(psi) + self.m * v * w
-        sp = s0 + e
         for _ in range(iters):
-            a1, _ = skid.slip_length_for_force(f1, sp, fn1, w, self.mu, self.l, a1, TRACTION_USE_MAX, newton)
-            a2, _ = skid.slip_length_for_force(f2, sp, fn2, w, self.mu, self.l, a2, TRACTION_USE_MAX, newton)
-            dy = self.seal_drag(dp, v, w, (sp - e) * w)[1]
-            sp = skid.s0_for_lateral_force(f_base + dy, a1, a2, fn1, fn2, w, self.mu_t, self.l, sp, newton)
-        _, fy1, mz1 = skid.track_forces(a1, sp, fn1, w, self.mu, self.mu_t, self.l)
-        _, fy2, mz2 = skid.track_forces(a2, sp, fn2, w, self.mu, self.mu_t, self.l)
-        fy = fy1 + fy2
-        return sp - e, a1, a2, fy, mz1 + mz2 + e * fy
+            a1, _ = skid.slip_length_for_force(f1, s0, fn1, w, self.mu, self.l, a1, TRACTION_USE_MAX, newton, c1)
+            a2, _ = skid.slip_length_for_force(f2, s0, fn2, w, self.mu, self.l, a2, TRACTION_USE_MAX, newton, c2)
+            dy = self.seal_drag(dp, v, w, s0 * w)[1]
+            s0 = skid.s0_for_lateral_force(f_base + dy, a1, a2, fn1, fn2, w, self.mu_t, self.l, s0, newton, c1, c2)
+        _, fy1, mz1 = skid.track_forces(a1, s0, fn1, w, self.mu, self.mu_t, self.l, c1)
+        _, fy2, mz2 = skid.track_forces(a2, s0, fn2, w, self.mu, self.mu_t, self.l, c2)
+        return s0, a1, a2, fy1 + fy2, mz1 + mz2
 
     def steady_track_forces(self, psi: float, v: float, psi_dot: float, dp: float,
                             s0: float, fy: float | None = None, mz: float | None = None) -> tuple[float, float]:

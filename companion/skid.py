@@ -32,35 +32,48 @@ def _bracket_asinh(a: float, lo: float, hi: float) -> float:
     return a * (math.asinh(hi / aa) - math.asinh(lo / aa))
 
 
+def _prims(a: float, u: float) -> tuple[float, float, float, float]:
+    """(a asinh(u/|a|), R, P2, P3) at u, R = sqrt(a^2 + u^2): the primitives of a/R, u/R,
+    u^2/R and u^3/R in u; their a -> 0 limits at |a| < 1e-12."""
+    aa = abs(a)
+    if aa < 1e-12:
+        au = abs(u)
+        return 0.0, au, 0.5 * u * au, u * u * au / 3.0
+    r = math.sqrt(a * a + u * u)
+    ash = math.asinh(u / aa)
+    return a * ash, r, 0.5 * (u * r - a * a * ash), (u * u - 2.0 * a * a) * r / 3.0
+
+
 def track_forces(a: float, s0: float, fn: float, w: float, mu: float, mu_t: float,
-                 l: float) -> tuple[float, float, float]:
+                 l: float, c: float = 0.0) -> tuple[float, float, float]:
     """(F_x, F_y, M_z) of one track in a skid turn at yaw rate w (rad/s, nonzero), slip
     length a = s_x / w (m; s_x = ground speed of the track minus belt speed), centre of
-    rotation shift s0 (m) and normal load fn (N). M_z is about the track's own mid-point."""
+    rotation shift s0 (m) and normal load fn (N), spread along the track as
+    fn (1 + c x) / l (c = 12 e / l^2 for a load centre at x = e, the plant's trapezoid;
+    |e| <= l/6 keeps it positive). M_z is about the track's own mid-point."""
     if fn <= 0.0 or w == 0.0:
         return 0.0, 0.0, 0.0
     sg = 1.0 if w > 0.0 else -1.0
     lo, hi = s0 - 0.5 * l, s0 + 0.5 * l
-    r_lo, r_hi = math.sqrt(a * a + lo * lo), math.sqrt(a * a + hi * hi)
-    fx = -mu * fn * sg * _bracket_asinh(a, lo, hi) / l
-    fy = -mu_t * fn * sg * (r_hi - r_lo) / l
-    aa = abs(a)
-    if aa < 1e-12:
-        prim_hi, prim_lo = 0.5 * hi * abs(hi), 0.5 * lo * abs(lo)
-    else:
-        prim_hi = 0.5 * (hi * r_hi - a * a * math.asinh(hi / aa))
-        prim_lo = 0.5 * (lo * r_lo - a * a * math.asinh(lo / aa))
-    mz = -mu_t * fn * sg * ((prim_hi - prim_lo) - s0 * (r_hi - r_lo)) / l
+    b_lo, r_lo, p2_lo, p3_lo = _prims(a, lo)
+    b_hi, r_hi, p2_hi, p3_hi = _prims(a, hi)
+    # weight 1 + c x = A + c u with x = u - s0
+    A = 1.0 - c * s0
+    dr, dp2 = r_hi - r_lo, p2_hi - p2_lo
+    fx = -mu * fn * sg * (A * (b_hi - b_lo) + c * a * dr) / l
+    fy = -mu_t * fn * sg * (A * dr + c * dp2) / l
+    # int (u - s0)(A + c u) u / R du
+    mz = -mu_t * fn * sg * ((A - c * s0) * dp2 + c * (p3_hi - p3_lo) - s0 * A * dr) / l
     return fx, fy, mz
 
 
 def slip_length_for_force(force: float, s0: float, fn: float, w: float, mu: float,
                           l: float, a0: float = 0.0, use_max: float = 0.95,
-                          iters: int = 8) -> tuple[float, bool]:
+                          iters: int = 8, c: float = 0.0) -> tuple[float, bool]:
     """The slip length a (m) at which a turning track delivers tractive force ``force``
     (N), and whether the force had to be limited to use_max mu F_N (saturated).
 
-    |F_x| = mu F_N h(|a|) / l with h(x) = x [asinh(u/x)] rising from 0 to l, infinitely
+    |F_x| = mu F_N h(|a|) / l with h(x) = x [asinh(u/x)] (uniform load) rising from 0 to l, infinitely
     steep at 0 and flat far out, and the sign of a is known from the force's. Plain Newton on
     the signed a fell into a 2-cycle between a = +-l/2 there (F_x +-16 N asked -6.5 N: the
     inner track's sprocket command then jumped 2.6 <-> 0.3 rad/s every tick on the paper's
@@ -76,7 +89,8 @@ def slip_length_for_force(force: float, s0: float, fn: float, w: float, mu: floa
         return 0.0, sat
     sg = 1.0 if w > 0.0 else -1.0
     lo, hi = s0 - 0.5 * l, s0 + 0.5 * l
-    k = -mu * fn * sg / l  # F_x = k a [asinh(u / |a|)]
+    k = -mu * fn * sg / l  # F_x = k a ((1 - c s0) [asinh(u / |a|)] + c [R])
+    A = 1.0 - c * s0
     target = abs(f / k)  # h(x) = target, 0 < target < use_max * l
     sign = 1.0 if f * k > 0.0 else -1.0
     x_lo, x_hi = 0.0, math.inf  # h(x_lo) < target < h(x_hi)
@@ -85,12 +99,13 @@ def slip_length_for_force(force: float, s0: float, fn: float, w: float, mu: floa
     for _ in range(iters):
         r_lo, r_hi = math.sqrt(x * x + lo * lo), math.sqrt(x * x + hi * hi)
         ash = math.asinh(hi / x) - math.asinh(lo / x)
-        g = x * ash - target
+        dr = r_hi - r_lo
+        g = x * (A * ash + c * dr) - target
         if g < 0.0:
             x_lo = x
         else:
             x_hi = x
-        dg = ash - (hi / r_hi - lo / r_lo)  # h'(x) > 0
+        dg = A * (ash - (hi / r_hi - lo / r_lo)) + c * (dr + x * x * (1.0 / r_hi - 1.0 / r_lo))  # h' > 0
         # Newton in ln x: the root spans decades (a ~ 1e-4 m at small forces, ~l near the
         # cap), and a step in ln x never crosses zero.
         x_new = x * math.exp(max(min(-g / (x * dg), 4.0), -4.0)) if dg > 0.0 else x
@@ -105,7 +120,7 @@ def slip_length_for_force(force: float, s0: float, fn: float, w: float, mu: floa
 
 def s0_for_lateral_force(f_req: float, a1: float, a2: float, fn1: float, fn2: float, w: float,
                          mu_t: float, l: float, s0_init: float = 0.0,
-                         iters: int = 8) -> float:
+                         iters: int = 8, c1: float = 0.0, c2: float = 0.0) -> float:
     """The shift s0 (m, |s0| <= l/2) at which both tracks together push sideways with
     f_req (N, + left): Newton's method on F_y1 + F_y2, monotonic in s0."""
     if w == 0.0 or fn1 + fn2 <= 0.0:
@@ -115,14 +130,19 @@ def s0_for_lateral_force(f_req: float, a1: float, a2: float, fn1: float, fn2: fl
     s0 = max(min(s0_init, half), -half)
     for _ in range(iters):
         g, dg = -f_req, 0.0
-        for a, fn in ((a1, fn1), (a2, fn2)):
+        for a, fn, c in ((a1, fn1, c1), (a2, fn2, c2)):
             if fn <= 0.0:
                 continue
             k = -mu_t * fn * sg / l
             lo, hi = s0 - half, s0 + half
-            r_lo, r_hi = math.sqrt(a * a + lo * lo), math.sqrt(a * a + hi * hi)
-            g += k * (r_hi - r_lo)
-            dg += k * ((hi / r_hi if r_hi > 0 else 1.0) - (lo / r_lo if r_lo > 0 else -1.0))
+            _, r_lo, p2_lo, _ = _prims(a, lo)
+            _, r_hi, p2_hi, _ = _prims(a, hi)
+            A = 1.0 - c * s0
+            g += k * (A * (r_hi - r_lo) + c * (p2_hi - p2_lo))
+            # d/ds0: the weight at each end is 1 + c x, x = +-l/2; dA/ds0 = -c
+            t_hi = hi / r_hi if r_hi > 0 else 1.0
+            t_lo = lo / r_lo if r_lo > 0 else -1.0
+            dg += k * (t_hi * (1.0 + c * half) - t_lo * (1.0 - c * half) - c * (r_hi - r_lo))
         if dg == 0.0:
             break
         step = g / dg

@@ -12,11 +12,11 @@ from companion.skid import s0_for_lateral_force, slip_length_for_force, track_fo
 MU, MU_T, L, N = 0.57, 0.388, 0.28, 50.0
 
 
-def numeric(a, s0, w, n=200001):
+def numeric(a, s0, w, n=200001, c=0.0):
     x = np.linspace(-L / 2, L / 2, n)
     sx, sy = a * w, w * (x + s0)
     s = np.sqrt(sx * sx + sy * sy) + 1e-300
-    q = N / L
+    q = N / L * (1.0 + c * x)  # the plant's trapezoid: load centre at e = c l^2 / 12
     fx = np.trapezoid(-q * MU * sx / s, x)
     fy = np.trapezoid(-q * MU_T * sy / s, x)
     mz = np.trapezoid(x * (-q * MU_T * sy / s), x)
@@ -27,6 +27,24 @@ def numeric(a, s0, w, n=200001):
                                       (0.01, 0.2, 0.2), (0.04, 0.05, -0.3)])
 def test_closed_forms_match_numerical_integration(a, s0, w):
     assert track_forces(a, s0, N, w, MU, MU_T, L) == pytest.approx(numeric(a, s0, w), abs=2e-4)
+
+
+@pytest.mark.parametrize("e", [-L / 6, -0.02, 0.03, L / 6])
+@pytest.mark.parametrize("a, s0, w", [(0.02, -0.03, 0.2), (-0.05, 0.1, 0.2), (0.0, 0.05, 0.2), (0.04, 0.05, -0.3)])
+def test_closed_forms_with_a_linear_load_match_numerical_integration(a, s0, w, e):
+    c = 12.0 * e / L ** 2
+    assert track_forces(a, s0, N, w, MU, MU_T, L, c) == pytest.approx(numeric(a, s0, w, c=c), abs=2e-4)
+
+
+def test_inverses_hold_with_a_linear_load():
+    c = 12.0 * 0.035 / L ** 2
+    for f in (-20.0, -3.0, 5.0, 25.0):
+        a, _ = slip_length_for_force(f, -0.06, N, 0.2, MU, L, 0.0, 0.95, 40, c)
+        assert track_forces(a, -0.06, N, 0.2, MU, MU_T, L, c)[0] == pytest.approx(f, abs=1e-8)
+    s0 = s0_for_lateral_force(12.0, 0.02, -0.03, 50.0, 60.0, 0.2, MU_T, L, 0.0, 30, c, -c)
+    total = (track_forces(0.02, s0, 50.0, 0.2, MU, MU_T, L, c)[1]
+             + track_forces(-0.03, s0, 60.0, 0.2, MU, MU_T, L, -c)[1])
+    assert total == pytest.approx(12.0, abs=1e-8)
 
 
 def test_no_longitudinal_slip_gives_the_papers_lateral_force_and_turning_resistance():
