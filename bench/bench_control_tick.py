@@ -65,7 +65,7 @@ def ticks(name: str, controller: str) -> dict[str, np.ndarray]:
         t2 = clock()
         cmd, _ = ctrl.update(e, ref, dp)
         t3 = clock()
-        fan = suction.update(t, e.psi_rad, dp, cmd, ctrl.last_accel_demand, e.v_mps)
+        fan = suction.update(t, e.psi_rad, dp, cmd, ctrl.last_accel_demand, e.v_mps, ref.psi_dot_rps != 0.0)
         t4 = clock()
         parts["estimator"][k], parts["reference"][k] = t1 - t0, t2 - t1
         parts["controller"][k], parts["suction"][k], parts["tick"][k] = t3 - t2, t4 - t3, t4 - t0

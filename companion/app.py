@@ -449,7 +449,8 @@ class Companion:
             accel = self.ctrl.last_accel_demand
         if cmd is None:
             cmd = TrackCommand(t, 0.0, 0.0)
-        fan = self.suction.update(t, est.psi_rad, s.dp_pa, cmd, accel, est.v_mps)
+        fan = self.suction.update(t, est.psi_rad, s.dp_pa, cmd, accel, est.v_mps,
+                                  ref is not None and ref.psi_dot_rps != 0.0)
         fan_rpm = p.fan_max_rpm if self.failsafes.full_suction() else fan.fan_rpm
         hw.write(cmd, fan_rpm)
         self._last_cmd, self._last_fan = cmd, fan_rpm

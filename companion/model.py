@@ -98,6 +98,7 @@ class RobotModel:
 
     def __init__(self, p: Params) -> None:
         self.p = p
+        self._turn_floor: float | None = None  # turn_floor_pa, computed on first use
         self.m, self.Iz, self.l, self.B, self.H = p.m, p.Iz, p.l, p.B, p.H
         self.r, self.K = p.r, p.K_shear
         self.mu, self.mu_f, self.mu_t = p.mu, p.mu_f, p.mu_t
@@ -224,15 +225,32 @@ class RobotModel:
             f1, f2 = self.steady_track_forces(psi, v, psi_dot, dp, s0, fy, mz)
         return math.atan2(s0 * psi_dot, v)
 
+    @property
+    def turn_floor_pa(self) -> float:
+        """The suction set-point's floor while turning (parameter turn_pressure_floor): Ks times
+        the mean of dp_min over all headings (Pa), or 0 with 'off'."""
+        if self._turn_floor is None:
+            if self.p.turn_pressure_floor == "off":
+                self._turn_floor = 0.0
+            else:
+                n = 360
+                self._turn_floor = self.p.Ks * sum(self.dp_min(2.0 * math.pi * k / n) for k in range(n)) / n
+        return self._turn_floor
+
+    def turning_setpoint(self, psi: float) -> float:
+        """The chamber pressure a turning robot holds at heading psi (Pa): the paper's Ks dp_min
+        with the turning floor (companion/suction.py applies the same)."""
+        return max(self.p.Ks * self.dp_min(psi), self.turn_floor_pa)
+
     def heading_for_course(self, course: float, v: float, psi_dot: float, dp: float | None = None) -> float:
         """The heading psi at which the robot's centre moves along ``course`` (rad) at speed v
         and yaw rate psi_dot: psi = course - beta(psi), solved by fixed point. dp defaults to
-        the paper's set-point Ks dp_min at that heading."""
+        the set-point a turning robot holds at that heading (turning_setpoint)."""
         psi = course
         if psi_dot == 0.0 or v <= 0.0:
             return psi
         for _ in range(3):
-            p_dp = self.p.Ks * self.dp_min(psi) if dp is None else dp
+            p_dp = self.turning_setpoint(psi) if dp is None else dp
             psi = course - self.sideslip(psi, v, psi_dot, p_dp)
         return psi
 

@@ -126,6 +126,13 @@ SPECS: tuple[ParamSpec, ...] = (
        "'traction': Ks times the pressure that covers the traction the trajectory controller "
        "asks for now (plus a_min_g), never below the static conditions times Ks.",
        ("paper", "traction")),
+    _p("turn_pressure_floor", "mean", "-", None, None, "safety",
+       "Set-point floor while the reference turns (arcs, circles, pivots). 'mean': at least Ks "
+       "times the mean of dp_min over all headings, so the chamber does not dip where only the "
+       "steering condition binds: there the tracks' lateral friction use reached 0.6 and the "
+       "sideslip of a skid turn is least predictable (paper circle: settling 30.7 -> 7.5 s for "
+       "6% more fan effort, docs/design.md). 'off': the set-point rule alone (the paper's). Ours.",
+       ("mean", "off")),
     _p("traction_margin", 1.25, "-", 1.0, 10.0, "safety",
        "With pressure_setpoint='traction': factor on the pressure the traction asked now needs "
        "(the paper's Ks = 2 stays on the static conditions). Chosen: covers the one-tick lag "

@@ -7,6 +7,11 @@ each track delivers the force the trajectory controller asks for now plus a rese
 never goes below the paper's unmultiplied minimum at a_max, keeps the safety factor on
 what holds the robot whatever the tracks do, and sizes traction by what is asked now.
 
+While the reference turns, either rule is floored at Ks times the mean of dp_min over all
+headings (parameter turn_pressure_floor; RobotModel.turn_floor_pa): a skid turn's sideslip
+depends on the pressure, and is least predictable where the set-point dips to what the
+steering condition alone needs; the drivable reference is built at the same pressure
+(RobotModel.turning_setpoint).
 Fan speed: n = fan_ff sqrt(p_sp / k_fan) + Kpf e + Kif int e + Kdf de/dt, e = p_sp - dp.
 The paper's feed-forward Kf p_psi is linear; a centrifugal fan's static pressure grows
 with n^2, so the feed-forward inverts that. Integration stops while the command is at a
@@ -37,8 +42,16 @@ class SuctionController:
         self._int, self._e_prev, self._t_prev, self._sp, self._n_cmd = 0.0, None, None, None, None
 
     def setpoint(self, psi: float, track: TrackCommand | None = None, accel_demand: float = 0.0,
-                 dp_now: float = 0.0, v: float = 0.0) -> tuple[float, float]:
-        """(set-point, dp_min) in Pa for heading psi (rad)."""
+                 dp_now: float = 0.0, v: float = 0.0, turning: bool = False) -> tuple[float, float]:
+        """(set-point, dp_min) in Pa for heading psi (rad); ``turning``: the reference turns
+        (the set-point is then at least the model's turn_floor_pa, parameter
+        turn_pressure_floor)."""
+        sp, dp_min = self._rule(psi, track, accel_demand, dp_now, v)
+        if turning:
+            sp = max(sp, self.model.turn_floor_pa)
+        return sp, dp_min
+
+    def _rule(self, psi, track, accel_demand, dp_now, v) -> tuple[float, float]:
         p, mdl = self.p, self.model
         dp_min = mdl.dp_min(psi)
         if p.pressure_setpoint == "paper":
@@ -59,11 +72,11 @@ class SuctionController:
         return min(math.sqrt(max(setpoint_pa, 0.0) / self.p.fan_k_pa_per_rpm2), self.p.fan_max_rpm)
 
     def update(self, t_s: float, psi: float, dp_meas_pa: float, track: TrackCommand | None = None,
-               accel_demand: float = 0.0, v_mps: float = 0.0) -> FanCommand:
+               accel_demand: float = 0.0, v_mps: float = 0.0, turning: bool = False) -> FanCommand:
         p = self.p
         dt = 1.0 / p.ctrl_rate_hz if self._t_prev is None else min(max(t_s - self._t_prev, 1e-4), 0.1)
         self._t_prev = t_s
-        sp_raw, dp_min = self.setpoint(psi, track, accel_demand, dp_meas_pa, v_mps)
+        sp_raw, dp_min = self.setpoint(psi, track, accel_demand, dp_meas_pa, v_mps, turning)
         if self._sp is None or sp_raw >= self._sp:
             sp = sp_raw
         else:

@@ -80,7 +80,8 @@ def run_lockstep(scenario: Scenario, p: Params, port: int) -> dict[str, Any]:
                 dp_meas = tr.dp_pa
             ref = drivable(scenario.trajectory.at(t), est)
             cmd, _err = ctrl.update(est, ref, dp_meas)
-            fan = suction.update(t, est.psi_rad, dp_meas, cmd, ctrl.last_accel_demand, est.v_mps)
+            fan = suction.update(t, est.psi_rad, dp_meas, cmd, ctrl.last_accel_demand, est.v_mps,
+                                 ref.psi_dot_rps != 0.0)
             _ex, ey, epsi = tracking_errors(tr, ref)
             ts.append(t); eys.append(ey); epsis.append(epsi)
             hw.write(cmd, fan.fan_rpm)

@@ -142,7 +142,8 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
         path = traj.at(t)
         ref = drivable(path, est)
         cmd, err = ctrl.update(est, ref, dp_meas)
-        fan = suction.update(t, est.psi_rad, dp_meas, cmd, ctrl.last_accel_demand, est.v_mps)
+        fan = suction.update(t, est.psi_rad, dp_meas, cmd, ctrl.last_accel_demand, est.v_mps,
+                              ref.psi_dot_rps != 0.0)
 
         # Metrics on the true state against the reference the controllers were given.
         ex, ey, epsi = tracking_errors(true_state, ref)

@@ -40,11 +40,19 @@ def test_pid_baseline_converges_on_the_straight_line(straight):
     assert pid["completed"] and pid["converged"]
 
 
-def test_flct_tracks_the_papers_circle(circle):
+def test_flct_settles_on_the_papers_circle_within_12_5_s(circle):
     m = circle["flct"]
     assert m["completed"] and m["converged"]
+    assert m["settling_time_s"] <= 12.5  # 7.5 s measured; 30.7 s without the turning floor
     assert m["lateral_rms_m"] <= 0.005
     assert m["lateral_max_m"] <= 0.01
+
+
+@pytest.mark.parametrize("name", ["exp_curve_004", "exp_curve_006", "circle_inclined_p30"])
+def test_flct_converges_on_the_other_circles(name):
+    m = metrics(name)
+    assert m["completed"] and m["converged"], name
+    assert m["lateral_rms_m"] <= 0.005
 
 
 @pytest.mark.parametrize("name", scenario.shipped())

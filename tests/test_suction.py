@@ -19,6 +19,25 @@ def test_paper_setpoint_is_ks_times_dp_min():
     assert sp == pytest.approx(2.0 * dmin)
 
 
+def test_turning_floor_is_ks_times_the_mean_dp_min_over_headings():
+    p = Params()
+    m, sc = RobotModel(p), SuctionController(p)
+    headings = [2 * math.pi * k / 3600 for k in range(3600)]
+    mean = sum(m.dp_min(h) for h in headings) / len(headings)
+    assert m.turn_floor_pa == pytest.approx(p.Ks * mean, rel=1e-3)
+    # between the extremes of Ks dp_min: it fills the dips, it does not cap the peaks
+    assert p.Ks * min(map(m.dp_min, headings)) < m.turn_floor_pa < p.Ks * max(map(m.dp_min, headings))
+    for psi in (0.0, math.pi / 2, math.pi, 1.25 * math.pi):
+        straight, _ = sc.setpoint(psi)
+        turning, _ = sc.setpoint(psi, turning=True)
+        assert straight == pytest.approx(p.Ks * m.dp_min(psi))  # the paper's rule, untouched
+        assert turning == pytest.approx(max(straight, m.turn_floor_pa))
+        assert m.turning_setpoint(psi) == pytest.approx(turning)  # the drivable reference's pressure
+    off = Params(turn_pressure_floor="off")
+    assert RobotModel(off).turn_floor_pa == 0.0
+    assert SuctionController(off).setpoint(0.0, turning=True)[0] == pytest.approx(p.Ks * m.dp_min(0.0))
+
+
 def test_traction_setpoint_never_below_dp_min_and_covers_the_asked_forces():
     p = Params(pressure_setpoint="traction")
     sc, m = SuctionController(p), RobotModel(p)
