@@ -11,10 +11,13 @@ not settle or does not complete. Gains are drawn log-uniformly. It prints the be
 configurations (and, for FLCT, the best per rule base). The defaults in companion/params.py
 came from `flct --samples 110 --seed 7` (the best prose configuration, which also ranked
 first of the three rule bases at their own best gains, then re-checked on every shipped
-scenario) and `pid --samples 200 --seed 8` (the best configuration that completes all four
-runs), run on the code of commit "Drivable reference: sideslip at the heading reference's
-own rate"; later refinements of the drivable reference move the figures a little. About 5
-minutes each on 2 cores.
+scenario), run on the code of commit "Drivable reference: sideslip at the heading
+reference's own rate", and `pid --samples 200 --seed 8` (the best configuration, score
+6.73, every run settling), re-run on the code of commit "Turning pressure floor" because
+the floor changed what the PID had been tuned on (its old gains no longer settled the
+circles). FLCT re-searched with the same seed after the skid-turn solver fix (just before
+the floor) found nothing clearly better than its defaults (5.53 against their 5.59); with
+the floor the defaults score 2.69. About 5 minutes each on 2 cores.
 """
 
 from __future__ import annotations

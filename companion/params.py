@@ -181,11 +181,11 @@ SPECS: tuple[ParamSpec, ...] = (
        "Regularisation of s0 in the controller's model: s0 follows the lateral balance "
        "scaled by tanh(|psi_dot|/s0_reg_rps), so s0 and s0_dot stay bounded as psi_dot -> 0."),
     # --- PID baseline (eq. 41-42) -----------------------------------------------------
-    _p("pid_Tp", 26.7, "rad/s per rad", 0.0, 1000.0, "pid", "PID proportional gain Tp (sprocket rad/s per rad). Chosen by tuning."),
-    _p("pid_Ti", 2.91, "s", 0.01, 1e4, "pid", "PID integral time Ti. Chosen by tuning."),
-    _p("pid_Td", 0.339, "s", 0.0, 100.0, "pid", "PID derivative time Td. Chosen by tuning."),
-    _p("pid_k_ey", 0.49, "1/s", 0.0, 100.0, "pid", "Cross-track term k_ey in e_delta = e_psi + atan(k_ey ey / v). Chosen."),
-    _p("pid_k_ex", 0.531, "rad/s per m", 0.0, 1000.0, "pid", "Along-track term k_ex of the sprocket speed. Chosen."),
+    _p("pid_Tp", 5.05, "rad/s per rad", 0.0, 1000.0, "pid", "PID proportional gain Tp (sprocket rad/s per rad). Chosen by tuning."),
+    _p("pid_Ti", 123.4, "s", 0.01, 1e4, "pid", "PID integral time Ti. Chosen by tuning."),
+    _p("pid_Td", 0.284, "s", 0.0, 100.0, "pid", "PID derivative time Td. Chosen by tuning."),
+    _p("pid_k_ey", 13.6, "1/s", 0.0, 100.0, "pid", "Cross-track term k_ey in e_delta = e_psi + atan(k_ey ey / v). Chosen by tuning."),
+    _p("pid_k_ex", 46.0, "rad/s per m", 0.0, 1000.0, "pid", "Along-track term k_ex of the sprocket speed. Chosen by tuning."),
     # --- negative-pressure controller (eq. 36-37) -----------------------------------
     _p("fan_Kpf", 2.0, "rpm/Pa", 0.0, 1000.0, "pressure", "Fan PID proportional gain. Chosen by tuning."),
     _p("fan_Kif", 8.0, "rpm/(Pa s)", 0.0, 1e4, "pressure", "Fan PID integral gain. Chosen by tuning."),
