@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from companion.model import RobotModel  # noqa: E402
 from companion.suction import SuctionController  # noqa: E402
-from companion.trajectory import make_controller  # noqa: E402
+from companion.trajectory import DrivableReference, make_controller  # noqa: E402
 from sitl import scenario  # noqa: E402
 from sitl.plant import Plant  # noqa: E402
 from sitl.runner import run, truth_estimate  # noqa: E402
@@ -44,6 +44,8 @@ def split(name: str) -> dict[str, float]:
     p = scn.make_params().replace(estimator="truth")
     model = RobotModel(p)
     ctrl, suc = make_controller(p, model), SuctionController(p, model)
+    drivable = DrivableReference(model, vy_is_measured=True)  # as sitl/runner.py on the truth
+    drivable.prepare(scn.trajectory)
     plant = Plant.steady(p, suc.setpoint(scn.initial.psi_rad)[0], scn.initial.x_m, scn.initial.y_m,
                          scn.initial.psi_rad)
     n = int(scn.duration_s * p.ctrl_rate_hz)
@@ -52,9 +54,10 @@ def split(name: str) -> dict[str, float]:
     pc = time.perf_counter
     for _ in range(n):
         t0 = pc(); tr = plant.truth(); est = truth_estimate(tr)
-        t1 = pc(); ref = scn.trajectory.at(tr.t_s)
+        t1 = pc(); ref = drivable(scn.trajectory.at(tr.t_s), est)
         t2 = pc(); cmd, _ = ctrl.update(est, ref, tr.dp_pa)
-        t3 = pc(); fan = suc.update(tr.t_s, est.psi_rad, tr.dp_pa, cmd, ctrl.last_accel_demand)
+        t3 = pc(); fan = suc.update(tr.t_s, est.psi_rad, tr.dp_pa, cmd, ctrl.last_accel_demand, est.v_mps,
+                                    ref.psi_dot_rps != 0.0)
         t4 = pc(); plant.step(cmd.omega1_rps, cmd.omega2_rps, fan.fan_rpm, sub)
         t5 = pc()
         for k, a, b in (("plant.truth", t0, t1), ("reference", t1, t2), ("flct", t2, t3),

@@ -153,6 +153,8 @@ class Companion:
         self._stop = False
         self._mode_logged = None
         self._set_log_rate(store.params)
+        self._ticked = False
+        self.refresh_idle()  # telemetry from the first sample, before any tick
         self._log_mode("start")
 
     # --- plumbing ---------------------------------------------------------------------------
@@ -161,7 +163,6 @@ class Companion:
         return self.store.params
 
     def _build_controllers(self, p: Params) -> None:
-        self._built_with = p
         self.model = RobotModel(p)
         self.ctrl = make_controller(p, self.model)
         self.suction = SuctionController(p, self.model)
@@ -212,8 +213,9 @@ class Companion:
 
     @property
     def idle(self) -> bool:
-        """Nothing moves: not driving a plan, and no failsafe acting."""
-        return not (self.armed and self.mode.drives and self.plan is not None) and not self.failsafe_active
+        """Nothing moves: not driving a plan, and no failsafe condition holding (one that is
+        persisting toward its action needs time to run, as one acting does)."""
+        return not (self.armed and self.mode.drives and self.plan is not None) and not self.failsafes.pending
 
     @property
     def failsafe_active(self) -> bool:
@@ -325,14 +327,15 @@ class Companion:
         return None
 
     def params_changed(self, params: Params) -> None:
-        old = self._built_with
         self._build_controllers(params)
         self._set_log_rate(params)
         self._log("info", "parameters changed: controllers rebuilt")
         # The estimator lives in the hardware (companion/hw_hil.py, hw_robot.py) and is built
         # once, with derived constants: say so rather than acknowledge a change that waits.
-        stale = [s.name for s in ESTIMATOR_SPECS if getattr(old, s.name) != getattr(params, s.name)]
-        if stale and getattr(self.hw, "estimator", None) is not None:
+        running = getattr(getattr(self.hw, "estimator", None), "p", None)  # what it was built with
+        stale = [s.name for s in ESTIMATOR_SPECS
+                 if running is not None and getattr(running, s.name) != getattr(params, s.name)]
+        if stale:
             more = f" (+{len(stale) - 1})" if len(stale) > 1 else ""  # STATUSTEXT: 50 chars
             self._say(4, f"{param_id_of(stale[0])}{more}: takes effect at restart")
 
@@ -454,11 +457,8 @@ class Companion:
         fan_rpm = p.fan_max_rpm if self.failsafes.full_suction() else fan.fan_rpm
         hw.write(cmd, fan_rpm)
         self._last_cmd, self._last_fan = cmd, fan_rpm
-        sn = self._snap
-        sn.t_s, sn.x_m, sn.y_m, sn.psi_rad = t, est.x_m, est.y_m, est.psi_rad
-        sn.v_mps, sn.vy_mps, sn.psi_dot_rps, sn.health = est.v_mps, est.vy_mps, est.psi_dot_rps, est.health
-        sn.dp_pa, sn.setpoint_pa = s.dp_pa, fan.setpoint_pa
-        sn.omega1_cmd_rps, sn.omega2_cmd_rps, sn.fan_cmd_rpm = cmd.omega1_rps, cmd.omega2_rps, fan_rpm
+        self._ticked = True
+        self._fill_snapshot(s, fan.setpoint_pa, cmd, fan_rpm)
         if self.mcap is not None:
             self._tick_n += 1
             if self._tick_n >= self._log_every:
@@ -467,6 +467,28 @@ class Companion:
             if self.vehicle.mission.current != (self._mode_logged or (0, 0, -1))[2]:
                 self._log_mode("mission item")
         hw.step(1.0 / p.ctrl_rate_hz)
+
+    def _fill_snapshot(self, s, setpoint_pa: float, cmd: TrackCommand, fan_rpm: float) -> None:
+        est, sn = s.estimate, self._snap
+        sn.t_s, sn.x_m, sn.y_m, sn.psi_rad = s.t_s, est.x_m, est.y_m, est.psi_rad
+        sn.v_mps, sn.vy_mps, sn.psi_dot_rps, sn.health = est.v_mps, est.vy_mps, est.psi_dot_rps, est.health
+        sn.dp_pa, sn.setpoint_pa = s.dp_pa, setpoint_pa
+        sn.omega1_cmd_rps, sn.omega2_cmd_rps, sn.fan_cmd_rpm = cmd.omega1_rps, cmd.omega2_rps, fan_rpm
+
+    def refresh_idle(self) -> None:
+        """While simulated time stands still: read the hardware without stepping it (no new
+        observation: the same sample), keep the telemetry true and run the failsafes (the
+        ground-station one runs on the wall clock; any condition that holds makes time run
+        again, see ``idle``). Nothing stateful is advanced, so the run stays repeatable."""
+        s = self.hw.read()
+        self._sample = s
+        psi = s.estimate.psi_rad
+        self._snap.dp_min_pa = self.model.dp_min(psi)
+        self.failsafes.update(s.t_s)
+        sp, _ = self.suction.setpoint(psi)
+        # before the first tick the fan holds what the hardware started with: show the hold
+        fan = self._last_fan if self._ticked else self.suction.initial_fan_rpm(sp)
+        self._fill_snapshot(s, sp, self._last_cmd, fan)
 
     def _write_log(self, t, est, ref, err, cmd, fan, fan_rpm, dp, dp_min) -> None:
         lg = self.mcap
@@ -519,9 +541,11 @@ class Companion:
                         break
                     self.tick()
                     ticks += 1
-                if not ticks and now >= self._keepalive_at:  # time stands still: keep the link up
-                    self._keepalive_at = now + 0.25
-                    getattr(self.hw, "keepalive", lambda: None)()
+                if not ticks:  # time stands still
+                    if now >= self._keepalive_at:  # keep the link up (and find out if it is)
+                        self._keepalive_at = now + 0.25
+                        getattr(self.hw, "keepalive", lambda: None)()
+                    self.refresh_idle()
                 self.vehicle.poll(now)
                 next_t += period
                 delay = next_t - self.wall_clock()

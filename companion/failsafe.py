@@ -53,6 +53,11 @@ class Failsafes:
                 self.on_event(fs, ev)
 
     @property
+    def pending(self) -> bool:
+        """A condition holds (persisting toward its action, or acting)."""
+        return any(f.since is not None or f.active for f in self.items)
+
+    @property
     def active(self) -> list[Failsafe]:
         return [f for f in self.items if f.active]
 

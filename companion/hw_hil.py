@@ -59,14 +59,39 @@ def default_spin_s() -> float:
     Waking from select() on a datagram costs ~100 us on this class of machine, twice a tick,
     where the work of a tick is ~500 us: with a 0.5 ms spin the EKF-mode lockstep ran 22x real
     time against 14x without (paper_circle, 2 cores, python -m sitl.lockstep_check). Each side
-    only spins while the other works, so it needs a second CPU: with one the spin would hold
-    the CPU the other process needs, and it is off.
+    only spins while the other works, so it needs a second CPU: with one (by affinity, or by
+    a container's CPU quota, which sched_yield does not give back) the spin would hold the
+    CPU the other process needs, and it is off.
     """
     try:
         n = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         n = os.cpu_count() or 1
+    quota = _cgroup_cpus()
+    if quota is not None:
+        n = min(n, quota)  # a container's CPU quota: affinity still lists every core
     return 0.0005 if n >= 2 else 0.0
+
+
+def _cgroup_cpus() -> float | None:
+    """CPUs the cgroup quota allows (v2 cpu.max, or v1 cfs quota/period), None if unlimited."""
+    for path, parse in (("/sys/fs/cgroup/cpu.max", lambda t: t.split()),
+                        ("/sys/fs/cgroup/cpu/cpu.cfs_quota_us", None)):
+        try:
+            with open(path) as f:
+                text = f.read().strip()
+            if parse:
+                quota, period = parse(text)[:2]
+            else:
+                quota = text
+                with open("/sys/fs/cgroup/cpu/cpu.cfs_period_us") as f:
+                    period = f.read().strip()
+            if quota in ("max", "-1"):
+                return None
+            return float(quota) / float(period)
+        except (OSError, ValueError):
+            continue
+    return None
 
 
 def us(t_s: float) -> int:
@@ -141,6 +166,7 @@ class HilHardware:
         self.use_ekf = p.estimator == "ekf"
         self._fresh = False
         self._est: StateEstimate | None = None
+        self._rx_wall = time.monotonic()  # last datagram from the simulator (wall clock)
         self._hello()
         deadline = time.monotonic() + connect_timeout_s
         while self.truth is None:  # bounded by connect_timeout_s
@@ -173,6 +199,7 @@ class HilHardware:
         for _ in range(100000):  # bounded in count as well as in time
             try:
                 data = self.sock.recv(65536)
+                self._rx_wall = time.monotonic()
             except BlockingIOError:
                 now = time.monotonic()
                 if now < spin_end:
@@ -297,9 +324,14 @@ class HilHardware:
 
     def keepalive(self) -> None:
         """A HEARTBEAT while the companion holds simulated time still (companion/app.py): the
-        simulator counts it as not silent, and resends its observation."""
+        simulator counts it as not silent, and resends its observation. No datagram for
+        lost_after_s: LOST, as in step() (health FAILED: the estimator failsafe then needs
+        time to persist, so the companion lets it run and the lost steps advance it)."""
         self._hello()
         self._receive(0.0)  # take (and drop) the resent observation
+        if not self.lost and time.monotonic() - self._rx_wall > self.lost_after_s:
+            self.lost = True
+            self._t_lost = self._t
 
     def close(self) -> None:
         """Tell the simulator we are done (it then closes its log and exits)."""

@@ -114,7 +114,8 @@ class RobotHardware:
         for i, r in enumerate(recs):
             r = recs[i] = dataclasses.replace(r, t_s=r.t_s - t0)  # host clock -> hardware time
             est.update(r)
-            if isinstance(r, PressureMeasurement) and not r.t_s < self.gauge_t_s:  # NaN: first one
+            # the freshest finite reading (a NaN gauge value is no evidence of suction)
+            if isinstance(r, PressureMeasurement) and math.isfinite(r.dp_pa) and not r.t_s < self.gauge_t_s:
                 self.gauge_pa, self.gauge_t_s = r.dp_pa, r.t_s
         self.records = recs
         t = self.now()

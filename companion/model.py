@@ -239,7 +239,9 @@ class RobotModel:
 
     def turning_setpoint(self, psi: float) -> float:
         """The chamber pressure a turning robot holds at heading psi (Pa): the paper's Ks dp_min
-        with the turning floor (companion/suction.py applies the same)."""
+        with the turning floor, which is what companion/suction.py holds with
+        pressure_setpoint='paper'. With 'traction' the set-point also follows the forces
+        asked (not known ahead), and the drivable reference keeps this approximation."""
         return max(self.p.Ks * self.dp_min(psi), self.turn_floor_pa)
 
     def heading_for_course(self, course: float, v: float, psi_dot: float, dp: float | None = None) -> float:

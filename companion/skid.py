@@ -95,7 +95,7 @@ def slip_length_for_force(force: float, s0: float, fn: float, w: float, mu: floa
     sign = 1.0 if f * k > 0.0 else -1.0
     x_lo, x_hi = 0.0, math.inf  # h(x_lo) < target < h(x_hi)
     # warm start, or a cold guess (h'(x) is about 4 where most forces sit)
-    x = abs(a0) if abs(a0) > 1e-4 * l else 0.25 * target
+    x = abs(a0) if math.isfinite(a0) and abs(a0) > 1e-4 * l else 0.25 * target
     for _ in range(iters):
         r_lo, r_hi = math.sqrt(x * x + lo * lo), math.sqrt(x * x + hi * hi)
         ash = math.asinh(hi / x) - math.asinh(lo / x)
@@ -108,12 +108,20 @@ def slip_length_for_force(force: float, s0: float, fn: float, w: float, mu: floa
         dg = A * (ash - (hi / r_hi - lo / r_lo)) + c * (dr + x * x * (1.0 / r_hi - 1.0 / r_lo))  # h' > 0
         # Newton in ln x: the root spans decades (a ~ 1e-4 m at small forces, ~l near the
         # cap), and a step in ln x never crosses zero.
-        x_new = x * math.exp(max(min(-g / (x * dg), 4.0), -4.0)) if dg > 0.0 else x
-        if abs(x_new - x) < 1e-10 * l:
-            x = x_new
-            break
-        if not x_lo < x_new < x_hi:  # the step left the bracket: bisect it (in ln x)
-            x_new = math.sqrt(x_lo * x_hi) if x_lo > 0.0 else 0.5 * x_hi
+        if dg > 0.0 and math.isfinite(dg):
+            x_new = x * math.exp(max(min(-g / (x * dg), 4.0), -4.0))
+            if abs(x_new - x) < 1e-10 * l:
+                x = x_new
+                break
+        else:  # h' lost to cancellation (x >> l): no Newton step, bisect
+            x_new = math.nan
+        if not x_lo < x_new < x_hi:  # the step left the bracket: bisect it (in ln x), or grow it
+            if x_hi == math.inf:
+                x_new = x_lo * math.exp(4.0)
+            elif x_lo > 0.0:
+                x_new = math.sqrt(x_lo * x_hi)
+            else:
+                x_new = 0.5 * x_hi
         x = x_new
     return sign * x, sat
 

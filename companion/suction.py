@@ -10,8 +10,9 @@ what holds the robot whatever the tracks do, and sizes traction by what is asked
 While the reference turns, either rule is floored at Ks times the mean of dp_min over all
 headings (parameter turn_pressure_floor; RobotModel.turn_floor_pa): a skid turn's sideslip
 depends on the pressure, and is least predictable where the set-point dips to what the
-steering condition alone needs; the drivable reference is built at the same pressure
-(RobotModel.turning_setpoint).
+steering condition alone needs; the drivable reference is built at that pressure
+(RobotModel.turning_setpoint: the 'paper' rule with the floor; under 'traction' an
+approximation, since that set-point follows the forces asked).
 Fan speed: n = fan_ff sqrt(p_sp / k_fan) + Kpf e + Kif int e + Kdf de/dt, e = p_sp - dp.
 The paper's feed-forward Kf p_psi is linear; a centrifugal fan's static pressure grows
 with n^2, so the feed-forward inverts that. Integration stops while the command is at a

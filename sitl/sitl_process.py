@@ -222,6 +222,7 @@ class SitlServer:
                  f"{'max speed' if not self.speedup else f'{self.speedup:g}x real time'}")
         ctrl_dt = 1.0 / p.ctrl_rate_hz
         wall0 = time.monotonic()
+        pace0 = wall0  # the wall time sim time 0 is paced from (moves on after a hold)
         seen: set[str] = set()
         reason = "stopped"
         tr = self.plant.truth()
@@ -231,7 +232,7 @@ class SitlServer:
             while not self._stop:
                 t = tr.t_s
                 if self.speedup:
-                    lag = wall0 + t / self.speedup - time.monotonic()
+                    lag = pace0 + t / self.speedup - time.monotonic()
                     if lag > 0:
                         time.sleep(lag)
                 self._send_all(obs)
@@ -269,6 +270,12 @@ class SitlServer:
                     if not self._stop:
                         reason = f"companion silent for {self.timeout_s:g} s"
                     break
+                if self.speedup:
+                    # a companion holding time still (idle, companion/app.py) or slow: pace on
+                    # from now rather than run unpaced to catch up
+                    behind = time.monotonic() - (pace0 + (t + ctrl_dt) / self.speedup)
+                    if behind > 0.1:
+                        pace0 += behind
                 c = answered.controls
                 self.cmd = (c[0], c[1], c[2])
                 dt = c[3] if c[3] > 0 else ctrl_dt
@@ -314,7 +321,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=int, help="the sensor models' seed (parameter 'seed')")
     ap.add_argument("--speedup", default="1", help="1 = real time, N = N x, 0 or max = as fast as lockstep allows")
     ap.add_argument("--log", help="MCAP log of the truth and commands")
-    ap.add_argument("--timeout", type=float, default=2.0, help="companion silence (s, wall) that ends the run")
+    ap.add_argument("--timeout", type=float, default=2.0,
+                    help="companion silence (s, wall) that ends the run; above 0.25 s, the period of "
+                         "the HEARTBEATs an idle companion sends while it holds time still")
     ap.add_argument("--connect-timeout", type=float, default=30.0, help="wait this long for the companion")
     ap.add_argument("--duration", type=float, help="end after this much sim time (s)")
     ap.add_argument("--spin-us", type=float, help="busy-poll the socket this long (us) before sleeping in "

@@ -203,6 +203,10 @@ def test_an_idle_companion_faster_than_real_time_holds_time_and_keeps_the_simula
     try:
         app.run(duration_s=1.5)
         assert hw.now() == 0.0 and proc.poll() is None  # 1.5 s of wall time, none simulated
+        sn = app.snapshot()  # the telemetry is the robot's, not a default, before any tick
+        assert (sn.x_m, sn.y_m) == pytest.approx((1.0, 1.0), abs=1e-6)
+        assert sn.psi_rad == pytest.approx(math.pi / 2, abs=1e-6)
+        assert sn.dp_pa > sn.dp_min_pa > 0.0 and sn.fan_cmd_rpm > 0.0
         app.hold_time_while_idle = False
         app._stop = False
         app.run(duration_s=0.2)
@@ -211,6 +215,51 @@ def test_an_idle_companion_faster_than_real_time_holds_time_and_keeps_the_simula
         app.close()
         hw.close()
     assert proc.wait(10) == 0
+
+
+def test_an_idle_companion_holding_time_still_notices_a_dead_simulator(procs):
+    """The keepalive finds the simulator gone after lost_after_s: health FAILED, and the
+    estimator failsafe, which needs time to persist, lets time run (the lost steps) to HOLD."""
+    from companion.app import Companion
+    from companion.mavlink.params_protocol import ParamStore
+    from mavlink_support import free_udp_port
+    proc, port = _sitl(procs, scenario=None, sets=["estimator=truth"])
+    store = ParamStore(Params(estimator="truth"), None)
+    hw = HilHardware(store.params, ("127.0.0.1", port), lost_after_s=0.3)
+    app = Companion(store, hw, f"udpin:127.0.0.1:{free_udp_port()}", speedup=50)
+    try:
+        app.run(duration_s=0.3)
+        assert hw.now() == 0.0 and not hw.lost
+        proc.kill()
+        proc.wait(5)
+        for _ in range(12):  # bounded: 6 s of wall time (each lost step waits lost_wait_s)
+            app._stop = False
+            app.run(duration_s=0.5)
+            if app.failsafes.active:
+                break
+        assert hw.lost and "ekf" in [f.name for f in app.failsafes.active]
+        assert app.mode is modes.HOLD and hw.now() >= app.params.fs_persist_s
+        assert app.arm(True, False) is not None  # refused: the estimate is not usable
+    finally:
+        app.close()
+        hw.close()
+
+
+def test_gcs_failsafe_acts_while_an_idle_companion_holds_time_still():
+    """Armed in HOLD (idle) at speedup > 1, a lost ground station still triggers its failsafe
+    (it runs on the wall clock), and then time runs."""
+    from mavlink_support import free_udp_port
+    from sitl.companion_sim import build_companion
+    app = build_companion(Params(estimator="truth", fs_gcs_timeout_s=0.5), f"udpin:127.0.0.1:{free_udp_port()}",
+                          speedup=10)
+    try:
+        assert app.arm(True, False) is None and app.idle
+        app.vehicle.gcs_last_heartbeat = time.monotonic()  # a ground station was there, then went
+        app.run(duration_s=0.9)
+        assert "gcs" in [f.name for f in app.failsafes.active]
+        assert app.hw.now() > 0.0  # a failsafe acting: time runs again
+    finally:
+        app.close()
 
 
 def _mission_job(log, seed=4):

@@ -74,8 +74,8 @@ def test_slip_length_converges_from_any_start_and_never_cycles():
     -6.5 N was asked) on the paper's circle, and the inner track's sprocket command jumped
     2.6 <-> 0.3 rad/s every tick; the bracketed Newton in ln|a| converges from any start."""
     mu, fn, s0, w = 19.42 / 0.95 / 35.9, 35.9, -0.0927, 0.206  # the case logged on the circle
-    for a0 in (0.14, -0.14, 0.0, 1e-6, 5.0, -5.0):
-        a, _ = slip_length_for_force(-6.517, s0, fn, w, mu, L, a0, 0.95, 40)
+    for a0 in (0.14, -0.14, 0.0, 1e-6, 5.0, -5.0, 1000.0, math.inf, math.nan):
+        a, _ = slip_length_for_force(-6.517, s0, fn, w, mu, L, a0, 0.95, 60)
         assert track_forces(a, s0, fn, w, mu, mu, L)[0] == pytest.approx(-6.517, abs=1e-9), a0
     a, _ = slip_length_for_force(-6.517, s0, fn, w, mu, L, 0.14, 0.95, 4)  # the loop's budget
     a2, _ = slip_length_for_force(-6.517, s0, fn, w, mu, L, a, 0.95, 4)  # next tick, warm
