@@ -13,7 +13,10 @@
 3. when the vehicle says "mission complete" (or a failsafe / the timeout ends it), stops the
    companion (SIGTERM: tracks stopped, suction held) and then the simulator (which closes its
    log), and prints the result and where the logs are: the simulator's truth (--log) and,
-   beside it, the companion's own view (``*-companion.mcap``, when its app has --log).
+   beside it, the companion's own view (``*-companion.mcap``, when its app has --log). The
+   result holds the tracking metrics twice, with the runner's definitions: the companion's
+   estimate against its reference (what it saw), and the plant's truth against the same
+   reference (how it really tracked; the controllers run on the EKF, as aboard).
 
 Every wait is bounded (``--timeout`` of wall time in all); both processes are killed on any
 exit path. Exit status 0 when the mission completed.
@@ -143,6 +146,44 @@ def _tracking(comp_log: Path) -> dict:
         return {"tracking_estimate_vs_reference": f"unreadable: {ex}"}
 
 
+def _tracking_truth(sitl_log: Path, comp_log: Path) -> dict:
+    """The mission's tracking on the plant's true state: SITL's /truth (interpolated to the
+    companion's reference times; the two logs share sim time) against the companion's
+    /reference, with the runner's definitions (companion.trajectory.tracking_errors,
+    sitl.metrics)."""
+    if not (sitl_log.exists() and comp_log.exists()):
+        return {}
+    try:
+        import numpy as np
+
+        from companion.mcap_recover import read_log
+        from companion.messages import Reference, StateEstimate
+        from companion.trajectory import tracking_errors
+        from sitl.metrics import tracking_metrics
+        tr = read_log(sitl_log).series.get("/truth")
+        ref = read_log(comp_log).series.get("/reference")
+        if not tr or not ref or len(ref["t_s"]) < 2:
+            return {}
+        t = np.asarray(ref["t_s"])
+        keep = (t >= tr["t_s"][0]) & (t <= tr["t_s"][-1])
+        t = t[keep]
+        x, y = (np.interp(t, tr["t_s"], tr[k]) for k in ("x_m", "y_m"))
+        psi = np.interp(t, tr["t_s"], np.unwrap(tr["psi_rad"]))
+        eys, epsis = [], []
+        for k, (tk, rx, ry, rpsi) in enumerate(zip(t, *(np.asarray(ref[c])[keep] for c in ("x_m", "y_m", "psi_rad")))):
+            _ex, ey, epsi = tracking_errors(StateEstimate(tk, x[k], y[k], psi[k], 0.0, 0.0),
+                                            Reference(tk, rx, ry, rpsi, 0.0, 0.0))
+            eys.append(ey)
+            epsis.append(epsi)
+        m = tracking_metrics(t, np.array(eys), np.array(epsis))
+        keys = ("settling_time_s", "lateral_rms_m", "lateral_max_m", "heading_rms_deg", "lateral_rms_tail_m",
+                "heading_rms_tail_deg")
+        return {"tracking_truth_vs_reference": {k: (round(m[k], 4) if isinstance(m.get(k), float) else m.get(k))
+                                                for k in keys}}
+    except Exception as ex:  # a log this job cannot read is reported, not fatal
+        return {"tracking_truth_vs_reference": f"unreadable: {ex}"}
+
+
 def _companion_options() -> str:
     from companion.app import build_parser
     return build_parser().format_help()
@@ -265,6 +306,7 @@ def main(argv: list[str] | None = None) -> int:
     if pos is not None:
         result["final_local_position"] = [round(pos.x, 3), round(pos.y, 3)]
     result.update(_tracking(comp_log))
+    result.update(_tracking_truth(log, comp_log))
     print(json.dumps(result, indent=1))
     if log.exists():
         print(f"log: {log}" + (f" (companion's view: {comp_log})" if comp_log.exists() else ""))

@@ -293,6 +293,8 @@ def test_mission_job_end_to_end_and_repeatable(tmp_path):
         res = _mission_job(log)
         assert res["completed"] and res["items_reached"][-1] == 3
         assert res["companion_exit"] == 0 and res["sitl_exit"] == 0
+        # the truth against the reference, joined across the two logs: on the EKF, as aboard
+        assert res["tracking_truth_vs_reference"]["lateral_rms_tail_m"] < 0.02
         msgs, events = _log_summary(log)
         assert events[-1].startswith("run end") and sum(t == "/truth" for t, _l, _d in msgs) > 1000
         with open(res["companion_log"], "rb") as f:
