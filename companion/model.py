@@ -15,7 +15,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from scipy.optimize import brentq
+
 from companion import skid
+
+# 16-point Gauss-Legendre nodes and weights on [-1, 1] (crab_angle's integral along a track)
+_GL_Z, _GL_W = (tuple(float(v) for v in a) for a in __import__("numpy").polynomial.legendre.leggauss(16))
 from companion.params import Params
 
 # Largest share of mu F_N the controller asks of a track: Wong's law only reaches
@@ -224,6 +229,58 @@ class RobotModel:
             s0, a1, a2, fy, mz = self.skid_turn(psi, v, psi_dot, dp, f1, f2, s0, a1, a2, 2, 8)
             f1, f2 = self.steady_track_forces(psi, v, psi_dot, dp, s0, fy, mz)
         return math.atan2(s0 * psi_dot, v)
+
+    def crab_angle(self, psi: float, v: float, dp: float) -> float:
+        """Sideslip angle beta (rad) of a robot driving straight at heading psi, speed v (m/s):
+        the tracks hold the in-plane weight sideways only by creeping (Wong's shear law across
+        the track, K_shear_lat: an element carries mu_t n (1 - exp(-j/K)) once its shear
+        displacement j = slip x time in contact has built up), so a robot crossing a wall
+        sideways crabs down at a small angle (0.5 deg heading sideways on the paper's wall);
+        the FLCT, with no integral on ey, held a 1.2 mm offset for it. The same 2-D law as the
+        plant, integrated along each track (Gauss-Legendre, trapezoid load), with each
+        track's lengthwise slip set by the traction it needs (steady_track_forces) and the
+        seal's lateral drag; beta = atan2(vy, v), vy < 0 when creeping to the right."""
+        if v <= 0.0:
+            return 0.0
+        p = self.p
+        fn = [max(f, 0.0) for f in self.normal_loads(dp, psi)]
+        f_lat = self.G * self.cos_g * math.cos(psi)  # the tracks and seal must push sideways (+ left)
+        if abs(f_lat) < 1e-9 or sum(fn) <= 0.0:
+            return 0.0
+        f_trac = self.steady_track_forces(psi, v, 0.0, dp, 0.0)
+        m_pitch = -0.5 * self.H * self.G * self.cos_g * math.sin(psi)
+        x_nodes = [0.5 * self.l * z for z in _GL_Z]
+        w_nodes = [0.5 * self.l * w for w in _GL_W]
+        kx, ky = self.K, p.K_shear_lat
+
+        def track(sx: float, vy: float, n: float) -> tuple[float, float]:
+            e = max(min(m_pitch / n, self.l / 6.0), -self.l / 6.0) if n > 0.0 else 0.0
+            c = 12.0 * e / (self.l * self.l)
+            fx = fy = 0.0
+            sig = math.hypot(sx, vy) + 1e-15
+            q = math.hypot(sx / kx, vy / ky)
+            for x, w in zip(x_nodes, w_nodes):
+                d = 0.5 * self.l - x  # distance since the belt entered contact (driving forward)
+                g = n * (1.0 + c * x) / self.l * w * (1.0 - math.exp(-d * q / v)) / sig
+                fx -= g * self.mu * sx
+                fy -= g * self.mu_t * vy
+            return fx, fy
+
+        def lateral(vy: float) -> float:
+            total = 0.0
+            for n, f in zip(fn, f_trac):
+                if n <= 0.0:
+                    continue
+                sx = brentq(lambda sx: track(sx, vy, n)[0] - f, -v, v, xtol=1e-12)
+                total += track(sx, vy, n)[1]
+            seal_y = self.seal_drag(dp, v, 0.0, vy)[1]  # against the creep
+            return total - seal_y - f_lat
+
+        lim = 0.5 * v
+        if lateral(-lim) * lateral(lim) > 0.0:  # more than a 27 deg crab: no straight-line hold
+            return 0.0
+        vy = brentq(lateral, -lim, lim, xtol=1e-12)
+        return math.atan2(vy, v)
 
     @property
     def turn_floor_pa(self) -> float:

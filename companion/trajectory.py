@@ -42,8 +42,11 @@ class DrivableReference:
     the sideslip angle beta, which changes with the heading itself (about +-13 deg on the
     paper's circle). psi_r = H(course) with H the fixed point of psi = course - beta(psi),
     and psi_dot_r = H'(course) * course_rate. On straight segments the reference is the
-    path's own. H is tabulated once per (speed, turn rate) over the course angle: solving it
-    costs ~40 ms, the lookup ~2 us.
+    path's own but for the crab angle: driving straight across the wall the tracks creep
+    sideways under the in-plane weight (RobotModel.crab_angle, 0.5 deg heading sideways),
+    so psi_r points that much uphill. H is tabulated once per (speed, turn rate) over the
+    course angle: solving it costs ~40 ms, the lookup ~2 us; a crab angle ~3 ms, once per
+    straight segment.
     """
 
     N_TABLE = 180  # 2 deg steps; the sideslip changes by < 1 deg per step
@@ -93,16 +96,35 @@ class DrivableReference:
         return tab
 
     def prepare(self, trajectory) -> None:
-        """Build the sideslip tables of every turning segment of a ReferenceTrajectory now
-        (about 50 ms each), so the control loop never stalls on the first tick of an arc."""
+        """Build the sideslip tables of every turning segment of a ReferenceTrajectory, and the
+        crab angle of every straight one, now (about 50 ms and 3 ms each), so the control loop
+        never stalls on the first tick of a segment."""
         for piece in trajectory.pieces:
             seg = piece.seg
             if hasattr(seg, "radius_m"):
                 self._table(seg.speed_mps, piece.turn * seg.speed_mps / seg.radius_m)
+            elif hasattr(seg, "length_m"):
+                self._crab(piece.heading, seg.speed_mps)
+
+    def _crab(self, course: float, v: float) -> float:
+        """Heading offset on a straight segment: minus the model's crab angle (the tracks
+        creep sideways under the in-plane weight), at the paper's set-point pressure."""
+        key = (self._params_key, "crab", round(course, 9), round(v, 9))
+        off = _TABLES.get(key)
+        if off is None:
+            mdl = self.model
+            off = -mdl.crab_angle(course, v, mdl.p.Ks * mdl.dp_min(course))
+            if len(_TABLES) > 256:
+                _TABLES.clear()
+            _TABLES[key] = off
+        return off
 
     def __call__(self, ref: Reference, est: StateEstimate | None = None) -> Reference:
-        if ref.psi_dot_rps == 0.0 or ref.v_mps <= 0.0:
+        if ref.v_mps <= 0.0:
             return ref
+        if ref.psi_dot_rps == 0.0:
+            return Reference(ref.t_s, ref.x_m, ref.y_m, ref.psi_rad + self._crab(ref.psi_rad, ref.v_mps),
+                             ref.v_mps, 0.0, ref.a_mps2, ref.psi_ddot_rps2)
         tab = self._table(ref.v_mps, ref.psi_dot_rps)
         n = self.N_TABLE
         u = (ref.psi_rad % (2.0 * math.pi)) / (2.0 * math.pi) * n

@@ -50,3 +50,42 @@ def test_skid_turn_beats_the_papers_s0_on_a_wall(psi_deg):
     s0_paper = m.s0_balance(t.psi_rad, t.vx_mps, t.psi_dot_rps, t.fn1_n + t.fn2_n)
     assert abs(s0 - s0_plant) < 0.015
     assert abs(s0 - s0_plant) <= abs(s0_paper - s0_plant) + 1e-3
+
+
+def test_crab_angle_limits_and_symmetry():
+    m = RobotModel(Params())
+    dp = 2.0 * m.dp_min(0.0)
+    assert m.crab_angle(math.pi / 2, 0.055, dp) == 0.0  # heading up: no weight sideways
+    assert m.crab_angle(0.0, 0.0, dp) == 0.0  # parked: static friction holds, nothing creeps
+    right = m.crab_angle(0.0, 0.055, dp)
+    assert -math.radians(1.0) < right < 0.0  # heading right, it creeps down (to its right)
+    assert m.crab_angle(math.pi, 0.055, dp) == pytest.approx(-right, rel=1e-6)  # mirror image
+    assert abs(m.crab_angle(0.0, 0.055, 2 * dp)) < abs(right)  # more suction, more grip
+
+
+@pytest.mark.parametrize("name", ["paper_straight", "diagonal_up_45", "diagonal_down_135"])
+def test_crab_angle_matches_the_plant_driving_straight(name):
+    """The robot's measured sideslip atan2(vy, vx) over the tail of a straight run against the
+    model's crab angle at its heading (the FLCT's reference carries it)."""
+    import numpy as np
+
+    from sitl import scenario
+    from sitl.runner import run
+    scn = scenario.load(name)
+    p = scn.make_params().replace(estimator="truth")
+    seen = []
+    import sitl.plant as plant_mod
+    truth = plant_mod.Plant.truth
+
+    def spy(self):
+        tr = truth(self)
+        seen.append((tr.t_s, math.atan2(tr.vy_mps, tr.vx_mps), tr.psi_rad, tr.vx_mps, tr.dp_pa))
+        return tr
+    plant_mod.Plant.truth = spy
+    try:
+        run(scn, p, keep_series=False)
+    finally:
+        plant_mod.Plant.truth = truth
+    tail = np.array(seen[-len(seen) // 4:])
+    beta, psi, v, dp = (float(np.mean(tail[:, k])) for k in (1, 2, 3, 4))
+    assert RobotModel(p).crab_angle(psi, v, dp) == pytest.approx(beta, abs=math.radians(0.03))
