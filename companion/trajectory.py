@@ -63,6 +63,7 @@ class DrivableReference:
         mode = model.p.sideslip_learning
         self.learn = mode == "on" or (mode == "auto" and vy_is_measured)
         self._tables: dict[tuple[float, float], list[float]] = {}
+        self._crabs: dict[tuple[float, float], float] = {}
         self._params_key = tuple(model.p.as_dict().items())
         self._s0_bias = 0.0  # learnt error of the model's s0 (m), measured minus model
 
@@ -109,14 +110,18 @@ class DrivableReference:
     def _crab(self, course: float, v: float) -> float:
         """Heading offset on a straight segment: minus the model's crab angle (the tracks
         creep sideways under the in-plane weight), at the paper's set-point pressure."""
-        key = (self._params_key, "crab", round(course, 9), round(v, 9))
-        off = _TABLES.get(key)
+        key = (round(course, 9), round(v, 9))
+        off = self._crabs.get(key)
         if off is None:
-            mdl = self.model
-            off = -mdl.crab_angle(course, v, mdl.p.Ks * mdl.dp_min(course))
-            if len(_TABLES) > 256:
-                _TABLES.clear()
-            _TABLES[key] = off
+            gkey = (self._params_key, "crab", key)  # shared across runs, as the tables
+            off = _TABLES.get(gkey)
+            if off is None:
+                mdl = self.model
+                off = -mdl.crab_angle(course, v, mdl.p.Ks * mdl.dp_min(course))
+                if len(_TABLES) > 256:
+                    _TABLES.clear()
+                _TABLES[gkey] = off
+            self._crabs[key] = off
         return off
 
     def __call__(self, ref: Reference, est: StateEstimate | None = None) -> Reference:
