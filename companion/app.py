@@ -23,7 +23,7 @@ Time: the control loop runs on hardware time (``Hardware.now``); the link (heart
 telemetry rates, protocol timeouts, GCS failsafe) on the monotonic wall clock. With a
 lockstep (simulated) hardware, ``--speedup N`` runs N control ticks per wall period, and with
 N > 1 simulated time stands still while the vehicle is idle (not driving a plan, no failsafe
-acting): a ground station's round trips take wall time, and at 50 ticks a period that wall
+on the simulated state persisting or pulling full suction): a ground station's round trips take wall time, and at 50 ticks a period that wall
 time would become a machine-dependent stretch of simulated time before the mission starts and
 after it ends. So a mission flown faster than real time starts at the same simulated instant
 whatever the ground station's timing, and the same seed gives the same log. At N = 1 (a
@@ -143,7 +143,8 @@ class Companion:
         self.failsafes = Failsafes([
             Failsafe("gcs", lambda: self.armed and v.gcs_last_heartbeat is not None
                      and self.wall_clock() - v.gcs_last_heartbeat > p().fs_gcs_timeout_s,
-                     lambda: 0.0, lambda: p().fs_gcs_action, "ground station heartbeat lost"),
+                     lambda: 0.0, lambda: p().fs_gcs_action, "ground station heartbeat lost",
+                     on_hardware_time=False),
             Failsafe("ekf", lambda: self._sample.estimate.health == Health.FAILED,
                      lambda: p().fs_persist_s, lambda: p().fs_ekf_action, "estimator unhealthy"),
             Failsafe("suction", lambda: self._sample.dp_pa < self._snap.dp_min_pa,
@@ -213,9 +214,10 @@ class Companion:
 
     @property
     def idle(self) -> bool:
-        """Nothing moves: not driving a plan, and no failsafe condition holding (one that is
-        persisting toward its action needs time to run, as one acting does)."""
-        return not (self.armed and self.mode.drives and self.plan is not None) and not self.failsafes.pending
+        """Nothing moves: not driving a plan, and no failsafe needing time (Failsafes.needs_time:
+        a condition on the simulated state persisting toward its action, or full suction
+        working)."""
+        return not (self.armed and self.mode.drives and self.plan is not None) and not self.failsafes.needs_time
 
     @property
     def failsafe_active(self) -> bool:

@@ -22,6 +22,10 @@ class Failsafe:
     persist: Callable[[], float]  # s the condition must hold before acting
     action: Callable[[], str]  # 'hold' | 'stop' | 'none'
     text: str
+    #: its trigger depends on the simulated state (estimate, pressure), so a lockstep companion
+    #: holding time still must let time run while it persists (companion/app.py ``idle``);
+    #: False for a wall-clock trigger (the ground-station heartbeat)
+    on_hardware_time: bool = True
     since: float | None = None
     active: bool = False
 
@@ -53,9 +57,12 @@ class Failsafes:
                 self.on_event(fs, ev)
 
     @property
-    def pending(self) -> bool:
-        """A condition holds (persisting toward its action, or acting)."""
-        return any(f.since is not None or f.active for f in self.items)
+    def needs_time(self) -> bool:
+        """Simulated time must run: a hardware-time condition persisting toward an action, or
+        a full-suction action working (the fan has to bring the pressure up). A HOLD already
+        taken, a 'none' action or the wall-clock ground-station trigger do not need it."""
+        return any(f.on_hardware_time and f.since is not None and f.action() != "none"
+                   and (not f.active or f.action() == "stop") for f in self.items)
 
     @property
     def active(self) -> list[Failsafe]:

@@ -162,7 +162,6 @@ class HilHardware:
         self.events: list[tuple[float, str]] = []  # STATUSTEXT from the simulator (plant events)
         self.steps = 0
         self._t = 0.0
-        self._t_lost = 0.0
         self.use_ekf = p.estimator == "ekf"
         self._fresh = False
         self._est: StateEstimate | None = None
@@ -319,7 +318,6 @@ class HilHardware:
                 return
             self._actuators(dt_s)  # a datagram lost, or the simulator slow: ask again
         self.lost = True
-        self._t_lost = t_before
         self._t = t_before + dt_s
 
     def keepalive(self) -> None:
@@ -330,8 +328,10 @@ class HilHardware:
         self._hello()
         self._receive(0.0)  # take (and drop) the resent observation
         if not self.lost and time.monotonic() - self._rx_wall > self.lost_after_s:
-            self.lost = True
-            self._t_lost = self._t
+            # our own stall can look like its silence: give this heartbeat its answer first
+            self._receive(self.resend_s)
+            if time.monotonic() - self._rx_wall > self.lost_after_s:
+                self.lost = True
 
     def close(self) -> None:
         """Tell the simulator we are done (it then closes its log and exits)."""

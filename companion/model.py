@@ -15,13 +15,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 from scipy.optimize import brentq
 
 from companion import skid
+from companion.params import Params
 
 # 16-point Gauss-Legendre nodes and weights on [-1, 1] (crab_angle's integral along a track)
-_GL_Z, _GL_W = (tuple(float(v) for v in a) for a in __import__("numpy").polynomial.legendre.leggauss(16))
-from companion.params import Params
+_GL_Z, _GL_W = (tuple(float(v) for v in a) for a in np.polynomial.legendre.leggauss(16))
 
 # Largest share of mu F_N the controller asks of a track: Wong's law only reaches
 # mu F_N at infinite slip; 0.95 needs |i| l / K = 20 (i = 0.71 for Table 2).
@@ -238,8 +239,10 @@ class RobotModel:
         sideways crabs down at a small angle (0.5 deg heading sideways on the paper's wall);
         the FLCT, with no integral on ey, held a 1.2 mm offset for it. The same 2-D law as the
         plant, integrated along each track (Gauss-Legendre, trapezoid load), with each
-        track's lengthwise slip set by the traction it needs (steady_track_forces) and the
-        seal's lateral drag; beta = atan2(vy, v), vy < 0 when creeping to the right."""
+        track's lengthwise slip set by its straight-line traction (steady_track_forces; the
+        small yaw moment of the creep forces is left out, 0.003 deg) and the seal's lateral
+        drag; beta = atan2(vy, v), vy < 0 when creeping to the right. 0 where no crab up to
+        45 deg holds (grip too low to drive straight). dp: the chamber pressure (Pa, >= 0)."""
         if v <= 0.0:
             return 0.0
         p = self.p
@@ -271,16 +274,22 @@ class RobotModel:
             for n, f in zip(fn, f_trac):
                 if n <= 0.0:
                     continue
-                sx = brentq(lambda sx: track(sx, vy, n)[0] - f, -v, v, xtol=1e-12)
+                g_lo, g_hi = track(-v, vy, n)[0] - f, track(v, vy, n)[0] - f
+                if g_lo * g_hi > 0.0:  # sliding this much sideways it cannot give that traction:
+                    sx = -v if abs(g_lo) < abs(g_hi) else v  # it gives what it can
+                else:
+                    sx = brentq(lambda sx: track(sx, vy, n)[0] - f, -v, v, xtol=1e-12)
                 total += track(sx, vy, n)[1]
             seal_y = self.seal_drag(dp, v, 0.0, vy)[1]  # against the creep
             return total - seal_y - f_lat
 
-        lim = 0.5 * v
-        if lateral(-lim) * lateral(lim) > 0.0:  # more than a 27 deg crab: no straight-line hold
-            return 0.0
-        vy = brentq(lateral, -lim, lim, xtol=1e-12)
-        return math.atan2(vy, v)
+        for frac in (0.1, 0.3, 1.0):  # the root is near 0.01 v at the defaults
+            lim = frac * v
+            if lateral(-lim) * lateral(lim) <= 0.0:
+                return math.atan2(brentq(lateral, -lim, lim, xtol=1e-12), v)
+        # No crab up to 45 deg holds the weight: the robot cannot drive straight here (the plant
+        # slides); the reference is left as the path's.
+        return 0.0
 
     @property
     def turn_floor_pa(self) -> float:

@@ -45,7 +45,7 @@ class DrivableReference:
     path's own but for the crab angle: driving straight across the wall the tracks creep
     sideways under the in-plane weight (RobotModel.crab_angle, 0.5 deg heading sideways),
     so psi_r points that much uphill. H is tabulated once per (speed, turn rate) over the
-    course angle: solving it costs ~40 ms, the lookup ~2 us; a crab angle ~3 ms, once per
+    course angle: solving it costs ~40 ms, the lookup ~2 us; a crab angle ~4 ms, once per
     straight segment.
     """
 
@@ -116,8 +116,8 @@ class DrivableReference:
             gkey = (self._params_key, "crab", key)  # shared across runs, as the tables
             off = _TABLES.get(gkey)
             if off is None:
-                mdl = self.model
-                off = -mdl.crab_angle(course, v, mdl.p.Ks * mdl.dp_min(course))
+                mdl = self.model  # at the paper's straight-line set-point (a fan makes no suction < 0)
+                off = -mdl.crab_angle(course, v, max(mdl.p.Ks * mdl.dp_min(course), 0.0))
                 if len(_TABLES) > 256:
                     _TABLES.clear()
                 _TABLES[gkey] = off

@@ -80,3 +80,28 @@ def test_shutdown_leaves_the_robot_safe_tracks_stopped_fan_holding():
     assert app.hw.cmd[2] >= app.suction.initial_fan_rpm(sp) - 1e-9  # the fan keeps the robot on
     assert not app.armed and app.mode is modes.HOLD
     app.close()
+
+
+def test_which_failsafes_need_simulated_time():
+    """A lockstep companion holding time still lets it run only for a hardware-time condition
+    persisting toward an action, or a full-suction action working (companion/app.py idle)."""
+    from companion.failsafe import Failsafe, Failsafes
+    cond = {"ekf": False, "gcs": False}
+    action = {"ekf": "hold"}
+    fs = Failsafes([Failsafe("ekf", lambda: cond["ekf"], lambda: 1.0, lambda: action["ekf"], "e"),
+                    Failsafe("gcs", lambda: cond["gcs"], lambda: 0.0, lambda: "stop", "g",
+                             on_hardware_time=False)], lambda f, ev: None)
+    fs.update(0.0)
+    assert not fs.needs_time
+    cond["gcs"] = True
+    fs.update(0.0)
+    assert fs.items[1].active and not fs.needs_time  # wall-clock trigger: time may stay held
+    cond["ekf"] = True
+    fs.update(0.0)
+    assert fs.needs_time  # persisting toward its action
+    fs.update(1.0)
+    assert fs.items[0].active and not fs.needs_time  # HOLD taken: nothing left to simulate
+    action["ekf"] = "stop"
+    assert fs.needs_time  # full suction working
+    action["ekf"] = "none"
+    assert not fs.needs_time  # reported only

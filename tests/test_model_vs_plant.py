@@ -89,3 +89,14 @@ def test_crab_angle_matches_the_plant_driving_straight(name):
     tail = np.array(seen[-len(seen) // 4:])
     beta, psi, v, dp = (float(np.mean(tail[:, k])) for k in (1, 2, 3, 4))
     assert RobotModel(p).crab_angle(psi, v, dp) == pytest.approx(beta, abs=math.radians(0.03))
+
+
+@pytest.mark.parametrize("ks, gamma", [(1.0, 0.0), (1.0, 60.0), (2.0, -80.0), (1.1, 30.0)])
+def test_crab_angle_never_raises_where_grip_is_short(ks, gamma):
+    """Legal parameters with little grip: a finite angle (0 where no crab holds), never an
+    exception (it is solved when a mission starts)."""
+    m = RobotModel(Params(Ks=ks, gamma_deg=gamma))
+    for k in range(24):
+        psi = 2 * math.pi * k / 24
+        b = m.crab_angle(psi, 0.055, max(ks * m.dp_min(psi), 0.0))
+        assert math.isfinite(b) and abs(b) <= math.radians(45.0)

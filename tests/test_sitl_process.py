@@ -247,7 +247,8 @@ def test_an_idle_companion_holding_time_still_notices_a_dead_simulator(procs):
 
 def test_gcs_failsafe_acts_while_an_idle_companion_holds_time_still():
     """Armed in HOLD (idle) at speedup > 1, a lost ground station still triggers its failsafe
-    (it runs on the wall clock), and then time runs."""
+    (it runs on the wall clock); its HOLD needs no simulated time, so time stays held (a
+    run stays repeatable however long the ground station is gone)."""
     from mavlink_support import free_udp_port
     from sitl.companion_sim import build_companion
     app = build_companion(Params(estimator="truth", fs_gcs_timeout_s=0.5), f"udpin:127.0.0.1:{free_udp_port()}",
@@ -257,7 +258,7 @@ def test_gcs_failsafe_acts_while_an_idle_companion_holds_time_still():
         app.vehicle.gcs_last_heartbeat = time.monotonic()  # a ground station was there, then went
         app.run(duration_s=0.9)
         assert "gcs" in [f.name for f in app.failsafes.active]
-        assert app.hw.now() > 0.0  # a failsafe acting: time runs again
+        assert app.mode.name == "HOLD" and app.hw.now() == 0.0
     finally:
         app.close()
 
