@@ -98,7 +98,7 @@ class DrivableReference:
 
     def prepare(self, trajectory) -> None:
         """Build the sideslip tables of every turning segment of a ReferenceTrajectory, and the
-        crab angle of every straight one, now (about 50 ms and 3 ms each), so the control loop
+        crab angle of every straight one, now (about 50 ms and 4 ms each), so the control loop
         never stalls on the first tick of a segment."""
         for piece in trajectory.pieces:
             seg = piece.seg

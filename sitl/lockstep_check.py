@@ -60,6 +60,7 @@ def run_lockstep(scenario: Scenario, p: Params, port: int) -> dict[str, Any]:
     ctrl = make_controller(p, model)
     suction = SuctionController(p, model)
     drivable = DrivableReference(model, vy_is_measured=p.estimator == "truth")  # as sitl/runner.py
+    drivable.prepare(scenario.trajectory)  # tables and crab angles before the timed loop
     ctrl_dt = 1.0 / p.ctrl_rate_hz
     n_ticks = int(math.floor(scenario.duration_s / ctrl_dt + 1e-9))
     init = scenario.initial
