@@ -274,3 +274,29 @@ def test_serial_reader_through_a_pseudo_terminal():
     finally:
         os.close(master)
         os.close(slave)
+
+
+def test_serial_reader_reports_a_device_that_went_away():
+    """A hung-up tty stays readable for ever: poll raises OSError for the caller to count
+    (companion/hw_robot.py) rather than returning nothing, silently, on every call."""
+    master, slave = os.openpty()
+    slave_name = os.ttyname(slave)
+    rd = SerialReader(slave_name)
+    try:
+        os.write(master, NODE_FRAME2_VECTOR)
+        got, deadline = [], time.monotonic() + 2.0
+        while not got and time.monotonic() < deadline:
+            got = rd.poll(0.05)
+        assert got
+        os.close(master)  # the adapter unplugged
+        master = -1
+        os.close(slave)
+        slave = -1
+        with pytest.raises(OSError):
+            for _ in range(5):  # bounded: the first poll after the hang-up raises
+                rd.poll(0.05)
+    finally:
+        rd.close()
+        for fd in (master, slave):
+            if fd >= 0:
+                os.close(fd)

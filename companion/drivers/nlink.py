@@ -34,6 +34,7 @@ os.open + termios raw mode at 921600 baud, non-blocking reads bounded in bytes a
 
 from __future__ import annotations
 
+import errno
 import math
 import os
 import select
@@ -399,7 +400,9 @@ class SerialReader:
         return self.fd
 
     def poll(self, timeout_s: float = 0.0, max_bytes: int = 65536) -> list:
-        """Read what is there (waiting up to timeout_s for the first byte), decode it."""
+        """Read what is there (waiting up to timeout_s for the first byte), decode it. Raises
+        OSError (EIO) once the device is gone (a read error, or readable but empty: a hung-up
+        tty stays readable for ever)."""
         if self.fd < 0:
             return []
         r, _, _ = select.select([self.fd], [], [], max(0.0, timeout_s))
@@ -412,9 +415,13 @@ class SerialReader:
                 chunk = os.read(self.fd, 4096)
             except BlockingIOError:
                 break
-            except OSError:  # the other end went away (pty closed, adapter unplugged)
-                break
+            except OSError:  # the other end went away (pty closed, adapter unplugged: EIO)
+                if got:
+                    break  # hand over what came first; the next poll raises
+                raise  # the caller counts it (companion/hw_robot.py), not a silent empty read
             if not chunk:
+                if not got:  # readable yet empty: the other end hung up (EOF, not "no data")
+                    raise OSError(errno.EIO, f"{self.path}: device hung up")
                 break
             got += len(chunk)
             out += self.parser.feed(chunk)
