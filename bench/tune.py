@@ -15,9 +15,10 @@ scenario), run on the code of commit "Drivable reference: sideslip at the headin
 reference's own rate", and `pid --samples 200 --seed 8` (the best configuration, score
 6.73, every run settling), re-run on the code of commit "Turning pressure floor" because
 the floor changed what the PID had been tuned on (its old gains no longer settled the
-circles). FLCT re-searched with the same seed after the skid-turn solver fix (just before
-the floor) found nothing clearly better than its defaults (5.53 against their 5.59); with
-the floor the defaults score 2.69. About 5 minutes each on 2 cores.
+circles). FLCT re-searched with the same seed found nothing better than its defaults,
+after the skid-turn solver fix (best sample 5.53 against the defaults' 5.59) and again
+with the turning floor and the crab angle (best 2.37 against the defaults' 1.98). About 5
+minutes each on 2 cores.
 """
 
 from __future__ import annotations
