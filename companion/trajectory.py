@@ -64,6 +64,7 @@ class DrivableReference:
         self.learn = mode == "on" or (mode == "auto" and vy_is_measured)
         self._tables: dict[tuple[float, float], list[float]] = {}
         self._crabs: dict[tuple[float, float], float] = {}
+        self._last_crab: tuple[float, float] | None = None  # (course, offset) of the last straight
         self._params_key = tuple(model.p.as_dict().items())
         self._s0_bias = 0.0  # learnt error of the model's s0 (m), measured minus model
 
@@ -126,10 +127,19 @@ class DrivableReference:
 
     def __call__(self, ref: Reference, est: StateEstimate | None = None) -> Reference:
         if ref.v_mps <= 0.0:
+            last = self._last_crab
+            if ref.psi_dot_rps == 0.0 and last is not None and ref.psi_rad == last[0]:
+                # Stopped at the end of a straight (a hold, the trajectory's end): keep the
+                # heading it crabbed at rather than ask for a half-degree pivot on the spot.
+                return Reference(ref.t_s, ref.x_m, ref.y_m, ref.psi_rad + last[1], 0.0, 0.0,
+                                 ref.a_mps2, ref.psi_ddot_rps2)
             return ref
         if ref.psi_dot_rps == 0.0:
-            return Reference(ref.t_s, ref.x_m, ref.y_m, ref.psi_rad + self._crab(ref.psi_rad, ref.v_mps),
+            off = self._crab(ref.psi_rad, ref.v_mps)
+            self._last_crab = (ref.psi_rad, off)
+            return Reference(ref.t_s, ref.x_m, ref.y_m, ref.psi_rad + off,
                              ref.v_mps, 0.0, ref.a_mps2, ref.psi_ddot_rps2)
+        self._last_crab = None
         tab = self._table(ref.v_mps, ref.psi_dot_rps)
         n = self.N_TABLE
         u = (ref.psi_rad % (2.0 * math.pi)) / (2.0 * math.pi) * n

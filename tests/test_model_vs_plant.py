@@ -100,3 +100,20 @@ def test_crab_angle_never_raises_where_grip_is_short(ks, gamma):
         psi = 2 * math.pi * k / 24
         b = m.crab_angle(psi, 0.055, max(ks * m.dp_min(psi), 0.0))
         assert math.isfinite(b) and abs(b) <= math.radians(45.0)
+
+
+def test_drivable_reference_crabs_on_a_straight_and_keeps_that_heading_when_stopped():
+    from companion.trajectory import DrivableReference
+    from mission.reference import Hold, Line, Pose, ReferenceTrajectory
+    p = Params()
+    m = RobotModel(p)
+    traj = ReferenceTrajectory(Pose(0.0, 0.0, 0.0), [Line(0.1, 0.05), Hold(2.0)])
+    dr = DrivableReference(m)
+    dr.prepare(traj)
+    crab = m.crab_angle(0.0, 0.05, p.Ks * m.dp_min(0.0))
+    moving = dr(traj.at(1.0))
+    assert crab < 0.0 and moving.psi_rad == pytest.approx(-crab)  # pointing uphill by the crab
+    assert dr(traj.at(2.5)).psi_rad == pytest.approx(-crab)  # holding: no pivot back
+    assert dr(traj.at(10.0)).psi_rad == pytest.approx(-crab)  # after the end, the same
+    up = DrivableReference(m)  # heading up the wall the weight is along the track: no crab
+    assert up(ReferenceTrajectory(Pose(0.0, 0.0, math.pi / 2), [Line(0.1, 0.05)]).at(1.0)).psi_rad == math.pi / 2
