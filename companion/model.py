@@ -185,16 +185,9 @@ class RobotModel:
             return 0.0, 0.0, 0.0, 0.0, 0.0
         if s0 is None:
             s0 = self.s0_balance(psi, v, w, fn1 + fn2)
-        # The in-plane gravity along the track at height H loads the lower end: each track
-        # carries half the pitch moment, so its load centre sits at e_k = M / F_Nk (heading
-        # up, behind the centre; the lighter track's further out), the load linear along it
-        # (the plant's trapezoid, valid to |e_k| = l/6): weight 1 + c_k x, c_k = 12 e_k / l^2.
-        # A uniform load shifted by a common e left s0 off by up to 1 cm where a track
-        # brakes hard in a turn.
-        m_pitch = -0.5 * self.H * self.G * self.cos_g * math.sin(psi)
-        lim, k12 = self.l / 6.0, 12.0 / (self.l * self.l)
-        c1 = k12 * max(min(m_pitch / fn1, lim), -lim) if fn1 > 0.0 else 0.0
-        c2 = k12 * max(min(m_pitch / fn2, lim), -lim) if fn2 > 0.0 else 0.0
+        # A uniform load shifted by a common centroid left s0 off by up to 1 cm where a track
+        # brakes hard in a turn: each track's own linear load (load_gradients) does not.
+        c1, c2 = self.load_gradients(psi, fn1, fn2)
         f_base = self.G * self.cos_g * math.cos(psi) + self.m * v * w
         for _ in range(iters):
             a1, _ = skid.slip_length_for_force(f1, s0, fn1, w, self.mu, self.l, a1, TRACTION_USE_MAX, newton, c1)
@@ -204,6 +197,16 @@ class RobotModel:
         _, fy1, mz1 = skid.track_forces(a1, s0, fn1, w, self.mu, self.mu_t, self.l, c1)
         _, fy2, mz2 = skid.track_forces(a2, s0, fn2, w, self.mu, self.mu_t, self.l, c2)
         return s0, a1, a2, fy1 + fy2, mz1 + mz2
+
+    def load_gradients(self, psi: float, fn1: float, fn2: float) -> tuple[float, float]:
+        """(c1, c2) in 1/m: each track's load along it is F_Nk (1 + c_k x) / l. The in-plane
+        gravity along the track at height H loads the lower end; each track carries half the
+        pitch moment, so its load centre sits at e_k = M / F_Nk (heading up, behind the
+        centre; the lighter track's further out): the plant's trapezoid, c_k = 12 e_k / l^2,
+        valid to |e_k| = l/6 (clipped there)."""
+        m_pitch = -0.5 * self.H * self.G * self.cos_g * math.sin(psi)
+        lim, k12 = self.l / 6.0, 12.0 / (self.l * self.l)
+        return tuple(k12 * max(min(m_pitch / fn, lim), -lim) if fn > 0.0 else 0.0 for fn in (fn1, fn2))
 
     def steady_track_forces(self, psi: float, v: float, psi_dot: float, dp: float,
                             s0: float, fy: float | None = None, mz: float | None = None) -> tuple[float, float]:
@@ -251,14 +254,12 @@ class RobotModel:
         if abs(f_lat) < 1e-9 or sum(fn) <= 0.0:
             return 0.0
         f_trac = self.steady_track_forces(psi, v, 0.0, dp, 0.0)
-        m_pitch = -0.5 * self.H * self.G * self.cos_g * math.sin(psi)
+        grads = self.load_gradients(psi, *fn)
         x_nodes = [0.5 * self.l * z for z in _GL_Z]
         w_nodes = [0.5 * self.l * w for w in _GL_W]
         kx, ky = self.K, p.K_shear_lat
 
-        def track(sx: float, vy: float, n: float) -> tuple[float, float]:
-            e = max(min(m_pitch / n, self.l / 6.0), -self.l / 6.0) if n > 0.0 else 0.0
-            c = 12.0 * e / (self.l * self.l)
+        def track(sx: float, vy: float, n: float, c: float) -> tuple[float, float]:
             fx = fy = 0.0
             sig = math.hypot(sx, vy) + 1e-15
             q = math.hypot(sx / kx, vy / ky)
@@ -271,15 +272,15 @@ class RobotModel:
 
         def lateral(vy: float) -> float:
             total = 0.0
-            for n, f in zip(fn, f_trac):
+            for n, f, c in zip(fn, f_trac, grads):
                 if n <= 0.0:
                     continue
-                g_lo, g_hi = track(-v, vy, n)[0] - f, track(v, vy, n)[0] - f
+                g_lo, g_hi = track(-v, vy, n, c)[0] - f, track(v, vy, n, c)[0] - f
                 if g_lo * g_hi > 0.0:  # sliding this much sideways it cannot give that traction:
                     sx = -v if abs(g_lo) < abs(g_hi) else v  # it gives what it can
                 else:
-                    sx = brentq(lambda sx: track(sx, vy, n)[0] - f, -v, v, xtol=1e-12)
-                total += track(sx, vy, n)[1]
+                    sx = brentq(lambda sx: track(sx, vy, n, c)[0] - f, -v, v, xtol=1e-12)
+                total += track(sx, vy, n, c)[1]
             seal_y = self.seal_drag(dp, v, 0.0, vy)[1]  # against the creep
             return total - seal_y - f_lat
 
