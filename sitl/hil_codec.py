@@ -63,7 +63,7 @@ class WireCodec:
     HilHardware._take); ``time`` is a tick's time, ``pose`` the initial pose as the first
     ODOMETRY gives it; ``commands`` the actuator commands as the simulator reads them.
 
-    ``records`` rounds the fields directly (about 3 us a record) instead of packing and
+    ``records`` rounds the fields directly (0.6-1.8 us a record) instead of packing and
     parsing each message with pymavlink (13-17 us a record, 36 us a tick at the default rates:
     13% of an EKF-mode run); ``roundtrip`` is that real codec, and
     tests/test_sitl_process.py checks the two agree bit for bit.
