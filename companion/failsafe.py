@@ -12,7 +12,12 @@ a fault and is handled by the mission executor (action: HOLD).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
+
+from companion.messages import Health
+
+if TYPE_CHECKING:  # the vehicle, companion/app.py
+    from companion.app import Companion
 
 
 @dataclass
@@ -70,3 +75,45 @@ class Failsafes:
 
     def full_suction(self) -> bool:
         return any(f.active and f.action() == "stop" for f in self.items)
+
+
+# --- the failsafes of this robot, declared -------------------------------------------------
+def _gcs_lost(v: Companion) -> bool:
+    """Armed, a ground station was heard once, and its heartbeat is older than the timeout
+    (wall clock: the link's time, not the hardware's)."""
+    last = v.vehicle.gcs_last_heartbeat
+    return v.armed and last is not None and v.wall_clock() - last > v.params.fs_gcs_timeout_s
+
+
+@dataclass(frozen=True)
+class FailsafeSpec:
+    """One row of the table: the trigger reads the vehicle; persistence and action are
+    parameters (read at each update, so a parameter change acts at once)."""
+    name: str
+    text: str
+    trigger: Callable[[Companion], bool]
+    persist_param: str | None  # parameter holding the persistence (s); None: acts at once
+    action_param: str  # parameter holding the action: 'hold' | 'stop' | 'none'
+    on_hardware_time: bool = True
+
+    def build(self, v: Companion) -> Failsafe:
+        persist = (lambda: 0.0) if self.persist_param is None else (
+            lambda: getattr(v.params, self.persist_param))
+        return Failsafe(self.name, lambda: self.trigger(v), persist,
+                        lambda: getattr(v.params, self.action_param), self.text,
+                        on_hardware_time=self.on_hardware_time)
+
+
+FAILSAFES: tuple[FailsafeSpec, ...] = (
+    FailsafeSpec("gcs", "ground station heartbeat lost", _gcs_lost, None, "fs_gcs_action",
+                 on_hardware_time=False),
+    FailsafeSpec("ekf", "estimator unhealthy", lambda v: v.sample.estimate.health == Health.FAILED,
+                 "fs_persist_s", "fs_ekf_action"),
+    FailsafeSpec("suction", "suction below dp_min", lambda v: v.sample.dp_pa < v.snap.dp_min_pa,
+                 "fs_dp_persist_s", "fs_dp_action"),
+)
+
+
+def build_failsafes(v: Companion, on_event: Callable[[Failsafe, str], None],
+                    table: tuple[FailsafeSpec, ...] = FAILSAFES) -> Failsafes:
+    return Failsafes([spec.build(v) for spec in table], on_event)

@@ -154,6 +154,7 @@ class HilHardware:
         self.rx.robust_parsing = True
         self.cmd = (0.0, 0.0, 0.0)
         self.truth: Truth | None = None
+        self.read_truth: Truth | None = None
         self.records: list = []
         self._pending: list = []
         self._step_vel: dict[int, tuple[float, float]] = {}
@@ -163,6 +164,8 @@ class HilHardware:
         self.steps = 0
         self._t = 0.0
         self.use_ekf = p.estimator == "ekf"
+        self.vy_is_measured = not self.use_ekf  # the simulator's truth carries the real sideslip
+        self._events_told = 0
         self._fresh = False
         self._est: StateEstimate | None = None
         self._rx_wall = time.monotonic()  # last datagram from the simulator (wall clock)
@@ -256,6 +259,12 @@ class HilHardware:
 
     _pending_dp = float("nan")
 
+    def new_events(self) -> list[tuple[str, float]]:
+        """The simulator's plant events (STATUSTEXT 'plant event: NAME') since last asked."""
+        new = self.events[self._events_told:]
+        self._events_told = len(self.events)
+        return [(text.split(":", 1)[1].strip(), t) for t, text in new if text.startswith("plant event:")]
+
     # --- Hardware -------------------------------------------------------------------------------
     def now(self) -> float:
         return self._t
@@ -282,7 +291,7 @@ class HilHardware:
     def read(self) -> HardwareSample:
         self._update()
         est = self._est
-        tr = self.truth
+        tr = self.read_truth = self.truth  # the simulator's truth at this sample (step moves .truth on)
         if self.use_ekf:
             dp = self.gauge_pa if math.isfinite(self.gauge_pa) else tr.dp_pa
         else:

@@ -230,6 +230,11 @@ class MissionPlan:
     first: int = 0
     last: int = 0
 
+    def items_done(self, t_s: float, reported: set[int]) -> list[int]:
+        """Items whose end the reference has passed by t_s and not in ``reported``, in order."""
+        return [seq for seq in sorted(self.item_end_s)
+                if seq not in reported and t_s >= self.item_end_s[seq]]
+
 
 def _wrap_deg(a: float) -> float:
     return (a + 180.0) % 360.0 - 180.0

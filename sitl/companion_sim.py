@@ -1,62 +1,76 @@
-"""The simulated robot behind the companion's Hardware boundary (companion/hardware.py).
+"""The simulated robot behind the companion's Hardware boundary (companion/hardware.py), in
+the companion's own process: the simulated world (sitl/world.py) with the estimator the
+robot runs aboard, fed the sensor records as the HIL wire delivers them.
 
-``make_hardware(params)`` is what ``companion --hardware sitl.companion_sim:make_hardware``
-(the default) loads; ``build_companion`` builds the whole companion on it for tests and
-benchmarks. The plant, sensors and estimator are stepped as sitl/runner.py steps them
-(controllers held over the plant steps of one control period). Faults for failsafe tests
-are attributes of the world: ``health_override`` and ``dp_bias_pa``.
+    python -m sitl.companion_sim [companion options]   # the companion on this hardware
+
+``make_hardware(params)`` builds it (``companion --hardware sitl.companion_sim:make_hardware``
+does the same); ``build_companion`` builds the whole companion on it for tests and
+benchmarks; ``sitl run`` (sitl/runner.py) flies scenarios on it. Faults for failsafe tests
+are attributes: ``health_override`` and ``dp_bias_pa``.
 """
 
 from __future__ import annotations
 
 import math
-
-import numpy as np
+import sys
 
 from companion.app import Companion
 from companion.hardware import HardwareSample
 from companion.mavlink.params_protocol import ParamStore
-from companion.messages import Health, PressureMeasurement, TrackCommand
-from companion.model import RobotModel
+from companion.messages import Health, PressureMeasurement, StateEstimate, TrackCommand
 from companion.params import Params
-from companion.suction import SuctionController
-from sitl.plant import Plant
-from sitl.runner import truth_estimate
+from estimator.ekf import Estimator
+from mission.reference import Pose
+from sitl.world import SimWorld
+
+
+def truth_estimate(tr) -> StateEstimate:
+    """What a perfect estimator would say: the plant's true pose and twist."""
+    return StateEstimate(tr.t_s, tr.x_m, tr.y_m, tr.psi_rad, tr.vx_mps, tr.psi_dot_rps, Health.OK,
+                         vy_mps=tr.vy_mps)
 
 
 class SimHardware:
     lockstep = True
 
-    def __init__(self, p: Params, x_m: float = 1.0, y_m: float = 1.0, psi_rad: float = math.pi / 2) -> None:
+    def __init__(self, p: Params, x_m: float = 1.0, y_m: float = 1.0, psi_rad: float = math.pi / 2,
+                 *, wire: bool = True) -> None:
         self.p = p
-        suction = SuctionController(p, RobotModel(p))
-        sp0, _ = suction.setpoint(psi_rad)
-        sp0 = min(sp0, 0.99 * p.fan_k_pa_per_rpm2 * p.fan_max_rpm ** 2 / (1.0 + p.leak_amp))
-        self.plant = Plant.steady(p, sp0, x_m, y_m, psi_rad)
-        self.substeps = max(1, int(round(p.plant_rate_hz / p.ctrl_rate_hz)))
-        self.cmd = (0.0, 0.0, suction.initial_fan_rpm(sp0))
+        self.world = SimWorld(p, Pose(x_m, y_m, psi_rad), wire=wire)
+        self.use_ekf = p.estimator == "ekf"
+        #: in truth mode the estimate's lateral speed is the plant's own (a measurement of the
+        #: sideslip); the EKF's is drawn from its model (companion/trajectory.py says why it matters)
+        self.vy_is_measured = not self.use_ekf
         self.health_override: Health | None = None
         self.dp_bias_pa = 0.0
-        self.use_ekf = p.estimator == "ekf"
         self.gauge_pa = float("nan")
-        if self.use_ekf:
-            from estimator.ekf import Estimator
-            from sitl.sensors import SensorSuite
-            self.sensors = SensorSuite(p, np.random.default_rng(p.seed))
-            self.estimator = Estimator(p, initial=(x_m, y_m, psi_rad), t_s=0.0)
+        self.read_truth = self.world.truth()  # the truth at the last read()
+        self.estimator = Estimator(p, initial=self.world.start_pose(), t_s=0.0) if self.use_ekf else None
+
+    @property
+    def plant(self):
+        return self.world.plant
+
+    @property
+    def cmd(self) -> tuple[float, float, float]:
+        return self.world.cmd
 
     def now(self) -> float:
-        return self.plant.t_s
+        return self.world.time(self.world.plant.t_s)
 
     def read(self) -> HardwareSample:
-        tr = self.plant.truth()
+        """The estimate on the sensor records that arrived since the last read (a second read
+        at the same time sees no new record), and the freshest gauge reading."""
+        tr = self.read_truth = self.world.truth()
+        t = self.world.time(tr.t_s)
         dp = tr.dp_pa
         if self.use_ekf:
-            for rec in self.sensors.poll(tr):
+            for rec in self.world.observe(tr):
                 self.estimator.update(rec)
                 if isinstance(rec, PressureMeasurement):
-                    self.gauge_pa = rec.dp_pa  # the freshest reading, as hw_hil gives it
-            self.estimator.predict(tr.t_s)
+                    self.gauge_pa = rec.dp_pa
+            self.estimator.predict(t)
             est = self.estimator.estimate()
             if math.isfinite(self.gauge_pa):
                 dp = self.gauge_pa
@@ -64,22 +78,36 @@ class SimHardware:
             est = truth_estimate(tr)
         if self.health_override is not None:
             est.health = self.health_override
-        return HardwareSample(tr.t_s, est, dp + self.dp_bias_pa)
+        return HardwareSample(t, est, dp + self.dp_bias_pa)
 
     def write(self, track: TrackCommand, fan_rpm: float) -> None:
-        self.cmd = (track.omega1_rps, track.omega2_rps, fan_rpm)
+        self.world.command(track.omega1_rps, track.omega2_rps, fan_rpm)
 
     def step(self, dt_s: float) -> None:
-        n = max(1, int(round(dt_s * self.p.plant_rate_hz)))
-        self.plant.step(self.cmd[0], self.cmd[1], self.cmd[2], n)
+        self.world.step(dt_s)
+
+    def new_events(self) -> list[tuple[str, float]]:
+        """Plant events (detached, tipped, slid) since last asked, with their times."""
+        return self.world.new_events()
 
 
 def make_hardware(params: Params, **kw) -> SimHardware:
     return SimHardware(params, **kw)
 
 
-def build_companion(params: Params, link: str, *, param_file=None, speedup: int = 1,
+def build_companion(params: Params, link=None, *, param_file=None, speedup: int = 1,
                     start=(1.0, 1.0, math.pi / 2), **kw) -> Companion:
+    """The companion on simulated hardware; ``link`` a pymavlink URL, or None for no link."""
     store = ParamStore(params, param_file)
     hw = SimHardware(store.params, *start)
     return Companion(store, hw, link, speedup=speedup, **kw)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from companion.cli import main as companion_main
+    return companion_main(argv, default_hardware="sitl.companion_sim:make_hardware",
+                          prog="python -m sitl.companion_sim")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,12 +1,12 @@
-"""Run a scenario through the process-separated lockstep (sitl/sitl_process.py + companion/hw_hil.py)
-with the companion's control stack, and compare with the in-process runner (sitl/runner.py).
+"""Fly a scenario through the process-separated lockstep (sitl/sitl_process.py + companion/hw_hil.py)
+and compare with the in-process run (sitl/runner.py).
 
     python -m sitl.lockstep_check [SCENARIO ...] [--set name=value ...] [--seed N]
 
-The driver mirrors sitl/runner.py's tick exactly (the same controllers, drivable reference,
-suction controller and metric definitions), with the plant, sensors and their seed in the
-other process; the estimator runs here, in hw_hil, as aboard. It prints both metric sets, the
-largest difference and the lockstep speed-up (sim time / wall time of the lockstep part).
+Both sides fly the same vehicle (companion/app.py: modes, failsafes, control core) through
+the same flight loop (sitl.runner.fly); here the plant, sensors and their seed are in the
+other process and the estimator runs in this one, in hw_hil, as aboard. It prints both
+metric sets, the largest difference and the lockstep speed-up (sim time / wall time).
 """
 
 from __future__ import annotations
@@ -18,14 +18,12 @@ import sys
 import time
 from typing import Any
 
-import numpy as np
-
+from companion.app import Companion
 from companion.hw_hil import HilHardware
-from companion.model import RobotModel
+from companion.mavlink.params_protocol import ParamStore
 from companion.params import Params
-from companion.suction import SuctionController
-from companion.trajectory import DrivableReference, make_controller, tracking_errors
 from sitl.metrics import tracking_metrics
+from sitl.runner import fly
 from sitl.scenario import Scenario, load
 
 COMPARED = ("settling_time_s", "lateral_rms_tail_m", "heading_rms_tail_deg", "overshoot_m",
@@ -55,47 +53,18 @@ def start_sitl(scenario: str | None, params_sets: list[str], *, port: int = 0, s
 
 
 def run_lockstep(scenario: Scenario, p: Params, port: int) -> dict[str, Any]:
-    """The runner's tick against HilHardware; returns tracking metrics (+ sim/wall time)."""
-    model = RobotModel(p)
-    ctrl = make_controller(p, model)
-    suction = SuctionController(p, model)
-    drivable = DrivableReference(model, vy_is_measured=p.estimator == "truth")  # as sitl/runner.py
-    drivable.prepare(scenario.trajectory)  # tables and crab angles before the timed loop
-    ctrl_dt = 1.0 / p.ctrl_rate_hz
-    n_ticks = int(math.floor(scenario.duration_s / ctrl_dt + 1e-9))
-    init = scenario.initial
-    sp0, _ = suction.setpoint(init.psi_rad)
-    sp0 = min(sp0, 0.99 * p.fan_k_pa_per_rpm2 * p.fan_max_rpm ** 2 / (1.0 + p.leak_amp))
+    """The flight loop against HilHardware; returns tracking metrics (+ sim/wall time)."""
     hw = HilHardware(p, ("127.0.0.1", port))
-    use_ekf = p.estimator == "ekf"
-    ts, eys, epsis = [], [], []
-    wall0 = time.perf_counter()
     try:
-        for _ in range(n_ticks):
-            s = hw.read()
-            tr, est = hw.truth, s.estimate
-            t = tr.t_s
-            if use_ekf:
-                dp_meas = hw.gauge_pa if math.isfinite(hw.gauge_pa) else sp0
-            else:
-                dp_meas = tr.dp_pa
-            ref = drivable(scenario.trajectory.at(t), est)
-            cmd, _err = ctrl.update(est, ref, dp_meas)
-            fan = suction.update(t, est.psi_rad, dp_meas, cmd, ctrl.last_accel_demand, est.v_mps,
-                                 ref.psi_dot_rps != 0.0)
-            _ex, ey, epsi = tracking_errors(tr, ref)
-            ts.append(t); eys.append(ey); epsis.append(epsi)
-            hw.write(cmd, fan.fan_rpm)
-            hw.step(ctrl_dt)
-            if hw.lost or hw.events:
-                break
-        wall = time.perf_counter() - wall0
+        app = Companion(ParamStore(p, None), hw, None)
+        f = fly(app, hw, scenario)
         sim = hw.truth.t_s
     finally:
         hw.close()
-    m = tracking_metrics(np.array(ts), np.array(eys), np.array(epsis))
-    m.update(sim_time_s=sim, wall_time_s=wall, speedup=sim / wall, lost=hw.lost, events=list(hw.events),
-             ticks=len(ts))
+    s = f.series.arrays()
+    m = tracking_metrics(s["t_s"], s["ey_m"], s["epsi_rad"])
+    m.update(sim_time_s=sim, wall_time_s=f.wall_s, speedup=sim / f.wall_s, lost=hw.lost,
+             events=list(hw.events), ticks=len(s["t_s"]))
     return m
 
 

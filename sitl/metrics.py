@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.stats import chi2
 
 SETTLE_EY_M = 0.01
 SETTLE_EPSI_RAD = math.radians(1.0)
@@ -61,3 +62,48 @@ def pressure_metrics(dp: np.ndarray, dp_min: np.ndarray, fan_rpm: np.ndarray, fa
         "mean_pressure_pa": float(np.mean(dp)) if len(dp) else None,
         "fan_effort": float(np.mean((fan_rpm / fan_max_rpm) ** 3)) if len(fan_rpm) else None,
     }
+
+
+def _wrap_pi(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class EstimatorMetrics:
+    """The estimate against the truth, tick by tick: errors, NEES (whole pose, position,
+    heading) and the time health was not OK."""
+
+    def __init__(self) -> None:
+        self.pos_err2: list[float] = []
+        self.psi_err: list[float] = []
+        self.nees: list[float] = []
+        self.nees_pos: list[float] = []
+        self.nees_psi: list[float] = []
+        self.degraded = 0
+
+    def add(self, est, tr, covariance: np.ndarray) -> None:
+        e = np.array([est.x_m - tr.x_m, est.y_m - tr.y_m, _wrap_pi(est.psi_rad - tr.psi_rad)])
+        P = covariance[:3, :3]
+        self.pos_err2.append(e[0] * e[0] + e[1] * e[1])
+        self.psi_err.append(e[2])
+        self.nees.append(float(e @ np.linalg.solve(P, e)))
+        self.nees_pos.append(float(e[:2] @ np.linalg.solve(P[:2, :2], e[:2])))
+        self.nees_psi.append(float(e[2] * e[2] / P[2, 2]))
+        self.degraded += est.health != 0
+
+    def summary(self, ctrl_dt_s: float, stats: dict) -> dict:
+        if not self.nees:
+            return {}
+        lo, hi = chi2.ppf(0.025, 3), chi2.ppf(0.975, 3)
+        nees = np.array(self.nees)
+        return {
+            "est_position_rmse_m": float(np.sqrt(np.mean(self.pos_err2))),
+            "est_heading_rmse_deg": float(np.degrees(np.sqrt(np.mean(np.square(self.psi_err))))),
+            "nees_mean": float(np.mean(nees)),
+            "nees_in_95_share": float(np.mean((nees >= lo) & (nees <= hi))),
+            # which part is off: position (2 dof, mean 2) or heading (1 dof, mean 1)
+            "nees_pos_mean": float(np.mean(self.nees_pos)),
+            "nees_psi_mean": float(np.mean(self.nees_psi)),
+            "est_position_err_max_m": float(np.sqrt(np.max(self.pos_err2))),
+            "health_degraded_s": float(self.degraded) * ctrl_dt_s,
+            "uwb_rejected": int(stats.get("uwb_rejected", 0)),
+        }

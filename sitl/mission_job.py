@@ -185,7 +185,7 @@ def _tracking_truth(sitl_log: Path, comp_log: Path) -> dict:
 
 
 def _companion_options() -> str:
-    from companion.app import build_parser
+    from companion.cli import build_parser
     return build_parser().format_help()
 
 
@@ -245,7 +245,7 @@ def main(argv: list[str] | None = None) -> int:
             raise RuntimeError("the simulator did not start")
         gcs_port = free_udp_port()
         env = dict(os.environ, WALLCLIMB_SITL=f"127.0.0.1:{sitl_port}")
-        cmd = [sys.executable, "-m", "companion.app", "--hardware", "companion.hw_hil:make_hardware",
+        cmd = [sys.executable, "-m", "companion.cli", "--hardware", "companion.hw_hil:make_hardware",
                "--link", f"udpin:127.0.0.1:{gcs_port}", "--speedup", str(comp_speed),
                "--param-file", str(Path(tmp.name) / "params.json")]
         if "--log" in _companion_options():

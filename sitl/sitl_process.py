@@ -58,20 +58,16 @@ import time
 import tomllib
 from pathlib import Path
 
-import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from companion.hw_hil import HIL_DIFF_PRESSURE, NAN21, SYSID_SITL, default_spin_s, us  # noqa: E402
 from companion.mcaplog import McapLog  # noqa: E402
-from companion.model import RobotModel  # noqa: E402
 from companion.params import Params  # noqa: E402
-from companion.suction import SuctionController  # noqa: E402
-from sitl.plant import Plant  # noqa: E402
+from mission.reference import Pose  # noqa: E402
 from sitl.hil_codec import encode_record  # noqa: E402
-from sitl.runner import TRUTH_FIELDS  # noqa: E402
-from sitl.sensors import SensorSuite  # noqa: E402
+from sitl.world import TRUTH_FIELDS, SimWorld  # noqa: E402
 
 CMD_FIELDS = ("omega1_cmd_rps", "omega2_cmd_rps", "fan_cmd_rpm")
 EXIT_NO_COMPANION = 3
@@ -128,13 +124,10 @@ class SitlServer:
         self.steps = 0
         self.end_reason = ""
 
-        model = RobotModel(p)
-        suction = SuctionController(p, model)
-        sp0, _ = suction.setpoint(start[2])
-        sp0 = min(sp0, 0.99 * p.fan_k_pa_per_rpm2 * p.fan_max_rpm ** 2 / (1.0 + p.leak_amp))
-        self.plant = Plant.steady(p, sp0, *start)
-        self.sensors = SensorSuite(p, np.random.default_rng(p.seed))
-        self.cmd = (0.0, 0.0, suction.initial_fan_rpm(sp0))
+        # the real wire rounds what crosses it: the world's own codec is off
+        self.world = SimWorld(p, Pose(*start), wire=False)
+        self.plant, self.sensors = self.world.plant, self.world.sensors
+        self.cmd = self.world.cmd
         self.log_every = max(1, int(round(p.ctrl_rate_hz / p.log_rate_hz)))
 
     def stop(self, *_a) -> None:

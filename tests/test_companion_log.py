@@ -98,7 +98,7 @@ def test_cli_log_closed_cleanly_on_signal(tmp_path, sig):
     port = free_udp_port()
     path = tmp_path / "cli.mcap"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen([sys.executable, "-m", "companion.app", "--link", f"udpin:127.0.0.1:{port}",
+    proc = subprocess.Popen([sys.executable, "-m", "sitl.companion_sim", "--link", f"udpin:127.0.0.1:{port}",
                              "--param-file", str(tmp_path / "p.json"), "--log", str(path), "--duration", "30"],
                             cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True)
     gcs = Gcs(port)
@@ -122,7 +122,7 @@ def test_cli_log_closed_cleanly_on_signal(tmp_path, sig):
 
 def test_cli_default_log_name_and_off(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    base = [sys.executable, "-m", "companion.app", "--link", f"udpin:127.0.0.1:{free_udp_port()}",
+    base = [sys.executable, "-m", "sitl.companion_sim", "--link", f"udpin:127.0.0.1:{free_udp_port()}",
             "--param-file", str(tmp_path / "p.json"), "--duration", "0.3"]
     subprocess.run(base, cwd=tmp_path, env=env, check=True, timeout=30, capture_output=True)
     logs = list((tmp_path / "logs").glob("companion-*.mcap"))

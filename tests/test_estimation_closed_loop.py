@@ -13,7 +13,9 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
+import sitl.companion_sim as companion_sim
 import sitl.runner as runner
+import sitl.world as world
 from companion.messages import Health
 from estimator.ekf import IB, Estimator, wrap
 from sitl import scenario
@@ -52,8 +54,8 @@ def recorded_run(name, monkeypatch, **over):
                 rec["estimator"] = self
             return o
 
-    monkeypatch.setattr(runner, "SensorSuite", RecSensors)
-    monkeypatch.setattr(runner, "Estimator", RecEstimator)
+    monkeypatch.setattr(world, "SensorSuite", RecSensors)  # the simulated world's sensors
+    monkeypatch.setattr(companion_sim, "Estimator", RecEstimator)  # the estimator aboard
     res = _run(name, **over)
     t = np.array([o.t_s for o in rec["est"]])
     pos = np.array([math.hypot(o.x_m - tr.x_m, o.y_m - tr.y_m) for o, tr in zip(rec["est"], rec["truth"])])

@@ -89,8 +89,9 @@ def test_sigkill_mid_run_loses_under_a_second_and_review_says_cut_short(tmp_path
     print(f"\nSIGKILL at sim t = {written_t:.2f} s: readable up to {data.last_t_s:.2f} s, lost {lost:.3f} s")
     assert 0.0 <= lost <= 0.5 + 0.021  # the flush period, plus the sample in hand
     # every series reaches the last flush (chunks hold whole samples)
-    # (the pose channels, /tf and /pose, are written at their own 20 Hz)
-    lens = {t: len(s["t_s"]) for t, s in data.series.items() if t not in ("/tf", "/pose")}
+    # (the pose channels, /tf and /pose*, are written at their own 20 Hz; /mode on changes)
+    lens = {t: len(s["t_s"]) for t, s in data.series.items()
+            if t not in ("/tf", "/pose", "/mode") and not t.startswith("/pose/")}
     assert len(set(lens.values())) == 1, lens
 
     result = review([log], tmp_path / "review")

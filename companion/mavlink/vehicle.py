@@ -25,6 +25,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
+from companion.logchannels import severity_level  # noqa: E402
 from companion.mavlink import modes  # noqa: E402
 from companion.mavlink.commands import Commands  # noqa: E402
 from companion.mavlink.mission_protocol import MissionProtocol  # noqa: E402
@@ -125,7 +126,7 @@ class MavlinkVehicle:
 
     def statustext(self, severity: int, text: str) -> None:
         """STATUSTEXT, in 50-byte chunks (MAVLink 2 id/chunk_seq) when longer."""
-        self.log({0: "error", 1: "error", 2: "error", 3: "error", 4: "warning"}.get(severity, "info"), text)
+        self.log(severity_level(severity), text)
         raw = text.encode("utf-8", "replace")
         chunks = [raw[i:i + 50] for i in range(0, len(raw), 50)] or [b""]
         if len(chunks) == 1:

@@ -1,0 +1,133 @@
+"""The `companion` command: the vehicle (companion/app.py) as a process aboard the robot.
+
+    companion [--config FILE] [--set name=value ...] [--link URL] [--param-file PATH]
+              [--hardware robot|hil|MODULE:FACTORY] [--speedup N] [--duration S] [--log PATH|off]
+
+Hardware: ``robot`` (the default) is the robot's own drivers with the estimator
+(companion/hw_robot.py); ``hil`` is a simulator process over MAVLink HIL (companion/hw_hil.py,
+``sitl serve``); any MODULE:FACTORY building a Hardware may be named. The simulated robot in
+the companion's own process is ``python -m sitl.companion_sim`` (same options): the
+companion never imports the simulator itself.
+
+Log: the companion's own view goes to an MCAP file (channels in companion/logchannels.py),
+by default logs/companion-<UTC time>.mcap; ``--log off`` disables it. fsync every 2 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import signal
+import sys
+import time
+import tomllib
+from pathlib import Path
+from typing import Callable
+
+from companion.app import Companion
+from companion.hardware import Hardware
+from companion.logchannels import open_log
+from companion.mavlink.params_protocol import ParamStore
+from companion.params import Params
+
+DEFAULT_LINK = "udpout:127.0.0.1:14550"
+HARDWARE = {"robot": "companion.hw_robot:make_hardware", "hil": "companion.hw_hil:make_hardware"}
+DEFAULT_HARDWARE = "robot"
+HardwareFactory = Callable[..., Hardware]
+
+
+def load_hardware(spec: str) -> HardwareFactory:
+    """The factory a --hardware value names (a short name or MODULE:FACTORY)."""
+    mod, _, fn = HARDWARE.get(spec, spec).partition(":")
+    return getattr(importlib.import_module(mod), fn or "make_hardware")
+
+
+def build_parser(default_hardware: str = DEFAULT_HARDWARE, prog: str = "companion") -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog=prog,
+        description="The wall-climbing robot's companion: the MAVLink vehicle, its controllers, "
+                    "suction and failsafes, at a fixed rate.")
+    ap.add_argument("--config", type=Path, help="TOML file of parameters ({group: {name: value}}); "
+                    "an optional [companion] table may give link, param_file, hardware, log")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
+                    help="override one parameter (repeatable)")
+    ap.add_argument("--link", help=f"pymavlink connection to the ground station (default {DEFAULT_LINK}; "
+                    "udpin:0.0.0.0:PORT to listen instead)")
+    ap.add_argument("--param-file", type=Path,
+                    help="JSON file keeping parameters set over MAVLink across restarts "
+                         "(default wallclimb-params.json)")
+    ap.add_argument("--hardware", help=f"robot, hil, or MODULE:FACTORY building the hardware "
+                                       f"(default {default_hardware})")
+    ap.add_argument("--speedup", type=int, default=1,
+                    help="control ticks per period with simulated hardware; above 1, simulated time "
+                         "stands still while the vehicle is idle, so runs repeat (companion/app.py says why)")
+    ap.add_argument("--duration", type=float, help="stop after this many seconds (wall time)")
+    ap.add_argument("--log", default=None, metavar="PATH",
+                    help="MCAP log of the companion's own view (default logs/companion-<UTC time>.mcap; "
+                         "'off' for none)")
+    return ap
+
+
+def _load_params(args) -> tuple[Params, dict]:
+    params, extra = Params(), {}
+    if args.config:
+        with open(args.config, "rb") as f:
+            data = tomllib.load(f)
+        extra = data.pop("companion", {}) or {}
+        params = Params.from_mapping(data)
+    return params.with_assignments(args.sets), extra
+
+
+def _say(sev: str, text: str) -> None:
+    print(f"[{sev}] {text}", file=sys.stderr, flush=True)
+
+
+def main(argv: list[str] | None = None, *, default_hardware: str = DEFAULT_HARDWARE,
+         prog: str = "companion") -> int:
+    args = build_parser(default_hardware, prog).parse_args(argv)
+    try:
+        params, extra = _load_params(args)
+    except (OSError, ValueError, tomllib.TOMLDecodeError) as e:
+        print(f"{prog}: {e}", file=sys.stderr)
+        return 2
+    link = args.link or extra.get("link", DEFAULT_LINK)
+    pfile = args.param_file or Path(extra.get("param_file", "wallclimb-params.json"))
+    hwspec = args.hardware or extra.get("hardware", default_hardware)
+    store = ParamStore(params, pfile, warn=lambda s: _say("warning", s))
+    try:
+        hw = load_hardware(hwspec)(store.params)
+    except (ImportError, AttributeError, OSError, RuntimeError, ValueError) as e:
+        # a missing module or driver, a serial port that will not open, no simulator answering
+        print(f"{prog}: hardware {hwspec}: {e}", file=sys.stderr)
+        return 2
+    logarg = args.log if args.log is not None else extra.get("log")
+    mcap = None
+    if logarg != "off":
+        path = (Path(logarg) if logarg else
+                Path("logs") / time.strftime("companion-%Y%m%dT%H%M%SZ.mcap", time.gmtime()))
+        try:
+            mcap = open_log(path, hw.now(), store.params, {"link": link, "hardware": hwspec,
+                                                           "identity": store.params.mav_autopilot})
+        except OSError as e:
+            print(f"{prog}: cannot open log {path}: {e}", file=sys.stderr)
+            return 2
+        _say("info", f"logging to {path}")
+    app = Companion(store, hw, link, speedup=args.speedup, log=_say, mcap=mcap)
+
+    def on_signal(signum, frame):
+        _say("info", f"signal {signum}: stopping")
+        app.stop()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    _say("info", f"companion up: link {link}, identity {store.params.mav_autopilot}, "
+                 f"{store.params.ctrl_rate_hz:.0f} Hz")
+    try:
+        app.run(args.duration)
+    finally:
+        app.close()
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

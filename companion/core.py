@@ -1,0 +1,80 @@
+"""The control core: one control period's law, the same wherever the robot is flown.
+
+``ControlCore.step`` takes the estimate, the path sample the mode wants followed (None: the
+tracks stop) and the chamber pressure reading, and gives the track and fan commands with one
+``TickRecord`` of everything the period decided. The companion aboard (companion/app.py),
+``sitl run``, the reproduction report, the lockstep check and the benchmarks all fly this
+code: the modes and failsafes around it live in the vehicle (companion/app.py), the world
+under it behind the Hardware boundary (companion/hardware.py).
+
+Inside, in data-flow order: the drivable reference (companion/trajectory.py, the heading a
+skid-steered robot can hold on the path), the trajectory controller (FLCT or PID), then the
+suction controller (companion/suction.py) on the commanded traction. A failsafe that asks
+for full suction overrides the fan with ``fan_max_rpm``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from companion.messages import FanCommand, Reference, StateEstimate, TrackCommand, TrackingErrors
+from companion.model import RobotModel
+from companion.params import Params
+from companion.suction import SuctionController
+from companion.trajectory import DrivableReference, make_controller
+
+
+@dataclass(slots=True)
+class TickRecord:
+    """What one control period saw and decided (the companion's log channels are its fields)."""
+    t_s: float
+    estimate: StateEstimate
+    dp_pa: float  # the pressure reading the suction controller used
+    dp_min_pa: float  # dp_min at the estimated heading
+    reference: Reference | None  # the drivable reference followed, None while the tracks stop
+    errors: TrackingErrors | None  # the controller's errors on the estimate
+    command: TrackCommand
+    fan: FanCommand  # the suction controller's output (its set-point)
+    fan_rpm: float  # the fan command sent (fan_max_rpm under a full-suction failsafe)
+
+
+class ControlCore:
+    """The model, the drivable reference, the trajectory and suction controllers, built from
+    one parameter set. ``vy_is_measured``: the estimate's lateral speed is an independent
+    measurement of the sideslip (DrivableReference says why it matters)."""
+
+    def __init__(self, p: Params, *, vy_is_measured: bool = False) -> None:
+        self.p = p
+        self.model = RobotModel(p)
+        self.ctrl = make_controller(p, self.model)
+        self.suction = SuctionController(p, self.model)
+        self.drivable = DrivableReference(self.model, vy_is_measured=vy_is_measured)
+
+    def prepare(self, trajectory) -> None:
+        """Before following a new trajectory: reset the controller's integrators and build
+        the drivable reference's tables now, not inside a control period."""
+        self.ctrl.reset()
+        self.drivable.prepare(trajectory)
+
+    def step(self, t_s: float, est: StateEstimate, dp_pa: float, path: Reference | None,
+             full_suction: bool = False) -> TickRecord:
+        """One control period: commands for the tracks and the fan."""
+        dp_min = self.model.dp_min(est.psi_rad)
+        ref = err = None
+        accel = 0.0
+        if path is not None:
+            ref = self.drivable(path, est)
+            cmd, err = self.ctrl.update(est, ref, dp_pa)
+            accel = self.ctrl.last_accel_demand
+        else:
+            cmd = TrackCommand(t_s, 0.0, 0.0)
+        fan = self.suction.update(t_s, est.psi_rad, dp_pa, cmd, accel, est.v_mps,
+                                  ref is not None and ref.psi_dot_rps != 0.0)
+        fan_rpm = self.p.fan_max_rpm if full_suction else fan.fan_rpm
+        return TickRecord(t_s, est, dp_pa, dp_min, ref, err, cmd, fan, fan_rpm)
+
+    def holding_fan_rpm(self, psi_rad: float, fan_now_rpm: float = 0.0) -> float:
+        """The fan speed that holds the robot parked at heading psi_rad: the suction
+        set-point's steady fan speed, or what the fan turns now if that is more."""
+        sp, _ = self.suction.setpoint(psi_rad)
+        return max(self.suction.initial_fan_rpm(sp), min(fan_now_rpm, self.p.fan_max_rpm))

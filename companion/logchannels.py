@@ -1,0 +1,170 @@
+"""The companion's log channels, declared once: what each MCAP topic holds, and the writer
+that fills them from the control core's TickRecord and the vehicle's events.
+
+Topics (fields in units as named; log_time is hardware time plus the log's epoch):
+- /estimate, /reference, /errors, /commands, /pressure: numeric series at log_rate_hz
+  (/reference and /errors only while the tracks follow a reference), and the estimated pose
+  (foxglove FrameTransform/PoseInFrame, child ``base_link_estimate``);
+- /mode: mode, armed, mission item and failsafe, on every change;
+- /mavlink/commands: each command received and its result; /mavlink/mission: each mission
+  stored;
+- /events (foxglove.Log): every STATUSTEXT, mode change and failsafe.
+``sitl run`` writes these same channels through this same writer, beside the world's own
+(/truth, /tracking: sitl/world.py), so ``sitl review`` reads a run and a flight alike.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from companion.core import TickRecord
+from companion.mcaplog import McapLog
+from companion.params import Params
+
+EST_FIELDS = ("x_m", "y_m", "psi_rad", "v_mps", "psi_dot_rps", "vy_mps", "health", "pos_sigma_m",
+              "psi_sigma_rad")
+REF_FIELDS = ("x_m", "y_m", "psi_rad", "v_mps", "psi_dot_rps")
+ERR_FIELDS = ("ex_m", "ey_m", "epsi_rad", "ky", "kpsi", "kp")  # ros2msg field names are lower case
+CMD_FIELDS = ("omega1_cmd_rps", "omega2_cmd_rps", "force1_n", "force2_n", "saturated", "fan_cmd_rpm")
+PRESSURE_FIELDS = ("dp_pa", "setpoint_pa", "dp_min_pa", "margin_pa")
+SERIES = {"/estimate": EST_FIELDS, "/reference": REF_FIELDS, "/errors": ERR_FIELDS,
+          "/commands": CMD_FIELDS, "/pressure": PRESSURE_FIELDS}
+
+MODE_SCHEMA = {"type": "object", "title": "wallclimb.Mode", "properties": {
+    "t_s": {"type": "number"}, "mode": {"type": "string"}, "armed": {"type": "boolean"},
+    "mission_current": {"type": "integer"}, "mission_state": {"type": "integer"},
+    "failsafe": {"type": "boolean"}, "reason": {"type": "string"}}}
+COMMAND_SCHEMA = {"type": "object", "title": "wallclimb.MavlinkCommand", "properties": {
+    "t_s": {"type": "number"}, "command": {"type": "integer"}, "name": {"type": "string"},
+    "params": {"type": "array", "items": {"type": ["number", "null"]}},
+    "source": {"type": "array", "items": {"type": "integer"}},
+    "result": {"type": "integer"}, "result_name": {"type": "string"}, "reason": {"type": "string"}}}
+MISSION_SCHEMA = {"type": "object", "title": "wallclimb.MissionStored", "properties": {
+    "t_s": {"type": "number"}, "count": {"type": "integer"},
+    "items": {"type": "array", "items": {"type": "object"}}}}
+JSON_CHANNELS = {"/mode": MODE_SCHEMA, "/mavlink/commands": COMMAND_SCHEMA,
+                 "/mavlink/mission": MISSION_SCHEMA}
+
+LEVELS = ("debug", "info", "warning", "error")
+
+
+def severity_level(severity: int) -> str:
+    """The log level of a MAV_SEVERITY (0 EMERGENCY .. 7 DEBUG)."""
+    return "error" if severity <= mavlink.MAV_SEVERITY_ERROR else \
+        "warning" if severity == mavlink.MAV_SEVERITY_WARNING else "info"
+
+
+def result_name(result: int) -> str:
+    entry = mavlink.enums["MAV_RESULT"].get(result)
+    return entry.name.removeprefix("MAV_RESULT_") if entry is not None else str(result)
+
+
+def command_name(cmd: int) -> str:
+    entry = mavlink.enums["MAV_CMD"].get(cmd)
+    return entry.name if entry is not None else f"MAV_CMD {cmd}"
+
+
+def _finite_or_none(v) -> float | None:
+    return float(v) if isinstance(v, (int, float)) and math.isfinite(v) else None
+
+
+def declare(log: McapLog) -> McapLog:
+    """The companion's channels on an open log."""
+    for topic, fields in SERIES.items():
+        log.channel(topic, fields)
+    for topic, schema in JSON_CHANNELS.items():
+        log.json_channel(topic, schema)
+    return log
+
+
+def open_log(path: Path, now_s: float, params: Params, extra: dict | None = None) -> McapLog:
+    """The companion's MCAP log aboard: log_time = hardware time + the UTC time of hardware
+    time 0 (``now_s`` is the hardware time now), fsync every 2 s."""
+    epoch_ns = time.time_ns() - round(now_s * 1e9)
+    log = McapLog(path, profile="wallclimb-companion", epoch_ns=epoch_ns, fsync_period_s=2.0,
+                  sigterm=False)
+    log.metadata("companion_clock", {"time_base": "hardware (Hardware.now, monotonic)",
+                                     "epoch_ns": str(epoch_ns),
+                                     "epoch_is": "UTC wall clock when hardware time was 0"})
+    log.metadata("params", {k: str(v) for k, v in params.as_dict().items()})
+    if extra:
+        log.metadata("companion", {k: str(v) for k, v in extra.items()})
+    return declare(log)
+
+
+class CompanionLog:
+    """Writes the companion's channels: one control period every ``every`` ticks, and the
+    vehicle's mode changes, commands, missions and events as they happen."""
+
+    def __init__(self, log: McapLog, ctrl_rate_hz: float, log_rate_hz: float) -> None:
+        self.mcap = log
+        self.set_rate(ctrl_rate_hz, log_rate_hz)
+        self._n = 0
+        self.logged = False
+        self._mode_key = None
+
+    def set_rate(self, ctrl_rate_hz: float, log_rate_hz: float) -> None:
+        self.every = max(1, int(round(ctrl_rate_hz / log_rate_hz)))
+
+    def due(self) -> bool:
+        """Count a control period; True on the ones that are logged (the first, then every
+        ``every``-th). ``logged`` keeps the answer, for a caller logging beside it."""
+        self.logged = self._n % self.every == 0
+        self._n = (self._n + 1) % self.every
+        return self.logged
+
+    def tick(self, r: TickRecord) -> None:
+        lg, t, est, cmd = self.mcap, r.t_s, r.estimate, r.command
+        lg.write("/estimate", t, (est.x_m, est.y_m, est.psi_rad, est.v_mps, est.psi_dot_rps,
+                                  est.vy_mps, float(est.health), est.pos_sigma_m, est.psi_sigma_rad))
+        lg.write_pose(t, est.x_m, est.y_m, est.psi_rad, child="base_link_estimate")
+        if r.reference is not None:
+            ref = r.reference
+            lg.write("/reference", t, (ref.x_m, ref.y_m, ref.psi_rad, ref.v_mps, ref.psi_dot_rps))
+        if r.errors is not None:
+            lg.write("/errors", t, (r.errors.ex_m, r.errors.ey_m, r.errors.epsi_rad, *r.errors.gains))
+        lg.write("/commands", t, (cmd.omega1_rps, cmd.omega2_rps, cmd.force1_n, cmd.force2_n,
+                                  float(cmd.saturated), r.fan_rpm))
+        lg.write("/pressure", t, (r.dp_pa, r.fan.setpoint_pa, r.dp_min_pa, r.dp_pa - r.dp_min_pa))
+
+    def mode(self, t: float, mode: str, armed: bool, current: int, state: int, failsafe: bool,
+             reason: str) -> None:
+        """A /mode record if anything in it changed since the last one."""
+        key = (mode, armed, current, state, failsafe)
+        if key == self._mode_key:
+            return
+        self._mode_key = key
+        self.mcap.write_json("/mode", t, {"t_s": t, "mode": mode, "armed": armed,
+                                          "mission_current": current, "mission_state": state,
+                                          "failsafe": failsafe, "reason": reason})
+
+    @property
+    def mode_item(self) -> int | None:
+        """The mission item of the last /mode record."""
+        return None if self._mode_key is None else self._mode_key[2]
+
+    def command(self, t: float, cmd: int, params, source: tuple[int, int], result: int,
+                why: str | None) -> None:
+        name, rname = command_name(cmd), result_name(result)
+        self.mcap.write_json("/mavlink/commands", t, {
+            "t_s": t, "command": cmd, "name": name, "params": [_finite_or_none(v) for v in params],
+            "source": list(source), "result": result, "result_name": rname, "reason": why or ""})
+        self.mcap.event(t, f"command {name}: {rname}" + (f" ({why})" if why else ""),
+                        "info" if result == 0 else "warning", "mavlink")
+
+    def mission(self, t: float, items) -> None:
+        self.mcap.write_json("/mavlink/mission", t, {"t_s": t, "count": len(items), "items": [
+            {"seq": it.seq, "frame": it.frame, "command": it.command,
+             "params": [None if math.isnan(v) else v for v in (it.param1, it.param2, it.param3, it.param4)],
+             "x": it.x, "y": it.y} for it in items]})
+
+    def event(self, t: float, text: str, severity: str, source: str = "companion") -> None:
+        self.mcap.event(t, text, severity if severity in LEVELS else "info", source)
+
+    def close(self, t: float) -> None:
+        self.mcap.event(t, "companion closed", "info", "companion")
+        self.mcap.close()

@@ -1,0 +1,137 @@
+"""What each vehicle mode does, one class per mode as ArduPilot Rover's modes are (enter,
+exit, update). Their MAVLink identities (numbers, PX4 encodings, base_mode flags) are in
+companion/mavlink/modes.py; the vehicle that switches between them is companion/app.py.
+
+Every mode keeps the suction running: the fan is never stopped on a wall. A mode's
+``update`` returns the path sample the tracks follow this period, or None: the tracks stop.
+
+- HOLD, MANUAL, GUIDED: the tracks stop. (No manual input or guided target is supported:
+  MANUAL and GUIDED are accepted because ground stations set them on the way to a mission.)
+- AUTO: the stored mission's reference, item by item; at its end, HOLD.
+- RTL: a straight return to the position the companion started at; at its end, HOLD.
+
+A driving mode drives only while armed: ``start`` builds its plan (refused with a reason,
+e.g. no mission stored), called on entering it armed and on arming in it.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from companion.mavlink import modes as ident
+from companion.mavlink.mission_protocol import STATE_ACTIVE, STATE_COMPLETE, STATE_PAUSED
+from companion.messages import Reference
+from mission.items import MissionPlan, build_plan, waypoint_wall
+
+if TYPE_CHECKING:  # the vehicle, companion/app.py
+    from companion.app import Companion
+
+#: the reference keeps its end pose this long before the mode counts as done (s)
+END_SETTLE_S = 0.5
+
+
+class Mode:
+    ident: ident.Mode
+    drives = False
+
+    def enter(self, v: Companion) -> str | None:
+        """Called before the switch; a reason refuses it."""
+        return None
+
+    def exit(self, v: Companion) -> None:
+        v.stop_driving()
+
+    def start(self, v: Companion, t: float) -> MissionPlan:
+        raise NotImplementedError
+
+    def update(self, v: Companion, t: float) -> Reference | None:
+        return None
+
+
+class Hold(Mode):
+    ident = ident.HOLD
+
+
+class Manual(Mode):
+    ident = ident.MANUAL
+
+
+class Guided(Mode):
+    ident = ident.GUIDED
+
+
+class _Driving(Mode):
+    drives = True
+    done_text = ""
+
+    def update(self, v: Companion, t: float) -> Reference | None:
+        plan = v.plan
+        if plan is None:
+            return None
+        if t >= plan.trajectory.t_end_s + END_SETTLE_S:
+            self.finish(v)
+            v.plan = None
+            v.switch_to(HOLD, f"{self.done_text}: HOLD")
+            return None
+        return plan.trajectory.at(t)
+
+    def finish(self, v: Companion) -> None:
+        pass
+
+
+class Auto(_Driving):
+    ident = ident.AUTO
+    done_text = "mission complete"
+
+    def enter(self, v: Companion) -> str | None:
+        return None if v.has_mission() else "AUTO refused: no mission stored"
+
+    def start(self, v: Companion, t: float) -> MissionPlan:
+        ms = v.mission
+        if v.fixed_plan is not None:  # a reference given whole (sitl run's scenario)
+            plan = v.fixed_plan
+        else:
+            plan = build_plan(v.items, v.pose(), v.params, home_item=v.home_item,
+                              first=ms.current, t_start_s=t)
+        ms.current = plan.first
+        ms.state = STATE_ACTIVE
+        v.reported = {s for s in v.reported if s < plan.first}
+        ms.send_current()
+        return plan
+
+    def exit(self, v: Companion) -> None:
+        v.stop_driving()
+        if v.mission.state == STATE_ACTIVE:
+            v.mission.state = STATE_PAUSED
+
+    def update(self, v: Companion, t: float) -> Reference | None:
+        plan, ms = v.plan, v.mission
+        if plan is not None:
+            for seq in plan.items_done(t, v.reported):
+                v.reported.add(seq)
+                ms.send_reached(seq)
+                if seq + 1 < len(v.items):
+                    ms.current = seq + 1
+                ms.send_current()
+        return super().update(v, t)
+
+    def finish(self, v: Companion) -> None:
+        ms = v.mission
+        ms.state = STATE_COMPLETE
+        ms.current = v.plan.last
+        ms.send_current()
+
+
+class Rtl(_Driving):
+    ident = ident.RTL
+    done_text = "returned"
+
+    def start(self, v: Companion, t: float) -> MissionPlan:
+        home = v.home
+        return build_plan([waypoint_wall(0, home.x_m, home.y_m, v.params)], v.pose(), v.params,
+                          home_item=False, t_start_s=t)
+
+
+HOLD, MANUAL, GUIDED, AUTO, RTL = Hold(), Manual(), Guided(), Auto(), Rtl()
+MODES: tuple[Mode, ...] = (MANUAL, HOLD, AUTO, RTL, GUIDED)
+BY_IDENT = {m.ident: m for m in MODES}
