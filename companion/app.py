@@ -10,16 +10,8 @@ suction controller runs in every mode, armed or not: the fan is never stopped on
 ``safe_state`` (on leaving the loop, SIGINT/SIGTERM) leaves the tracks stopped and the fan
 at the holding set-point.
 
-Time: the control loop runs on hardware time (``Hardware.now``); the link (heartbeat,
-telemetry rates, protocol timeouts, the ground-station failsafe) on the monotonic wall
-clock. With a lockstep (simulated) hardware, ``--speedup N`` runs N control ticks per wall
-period, and with N > 1 simulated time stands still while the vehicle is idle (not driving a
-plan, no failsafe on the simulated state persisting or pulling full suction): a ground
-station's round trips take wall time, and at 50 ticks a period that wall time would become
-a machine-dependent stretch of simulated time before the mission starts and after it ends.
-So a mission flown faster than real time starts at the same simulated instant whatever the
-ground station's timing, and the same seed gives the same log. At N = 1 (a robot's time)
-time always runs.
+Time: the control loop runs on hardware time, the link on the wall clock; the fixed-rate
+loop and simulated time standing still while idle are companion/scheduler.py's.
 """
 
 from __future__ import annotations
@@ -32,28 +24,17 @@ from companion import modes
 from companion.core import ControlCore, TickRecord
 from companion.failsafe import Failsafe, build_failsafes
 from companion.hardware import Hardware, HardwareSample
-from companion.link import LocalLink
+from companion.link import EndpointFactory, LocalLink, mavlink_endpoint
 from companion.logchannels import CompanionLog, open_log
 from companion.mavlink import modes as mode_ids
 from companion.mavlink.mission_protocol import STATE_ACTIVE, STATE_COMPLETE, STATE_NOT_STARTED, STATE_PAUSED
 from companion.mavlink.params_protocol import ParamStore, param_id_of
 from companion.mavlink.telemetry import VehicleSnapshot
+from companion.scheduler import Scheduler
 from companion.messages import Health, TrackCommand
 from companion.params import ESTIMATOR_SPECS, Params
 from mission.items import MissionError, MissionItem, MissionPlan, has_home
 from mission.reference import Pose, ReferenceTrajectory
-
-EndpointFactory = Callable[..., object]
-
-
-def mavlink_endpoint(url: str) -> EndpointFactory:
-    """The MAVLink vehicle on a pymavlink connection URL (imported here: a process with no
-    link never opens one)."""
-    def make(core, store, **kw):
-        from companion.mavlink.vehicle import MavlinkVehicle
-        return MavlinkVehicle(core, store, url, **kw)
-    return make
-
 
 class Companion:
     """The vehicle (implements the endpoint's VehicleCore: companion/mavlink/vehicle.py)."""
@@ -68,8 +49,7 @@ class Companion:
         p = store.params
         self.log = CompanionLog(mcap, p.ctrl_rate_hz, p.log_rate_hz) if mcap is not None else None
         self.speedup = max(1, int(speedup)) if hw.lockstep else 1
-        self.hold_time_while_idle = self.speedup > 1  # the module docstring says why
-        self._keepalive_at = 0.0
+        self.hold_time_while_idle = self.speedup > 1  # companion/scheduler.py says why
         self.events: list[tuple[float, str, str]] = []
         self._log_cb = log
         self.armed = False
@@ -352,7 +332,7 @@ class Companion:
             path = None
         r = self.record = self.core.step(t, est, s.dp_pa, path, self.failsafes.full_suction())
         hw.write(r.command, r.fan_rpm)
-        self._fill_snapshot(s, r.fan.setpoint_pa, r.command, r.fan_rpm)
+        self.snap.take(s, r.fan.setpoint_pa, r.command, r.fan_rpm)
         if self.log is not None:
             if self.log.due():
                 self.log.tick(r)
@@ -366,13 +346,6 @@ class Companion:
         est = getattr(self.hw, "estimator", None)  # the estimator aboard says why, when there is one
         why = ", ".join(est.health()[1]) if est is not None else ""
         self._log("warning" if health else "info", f"estimator {health.name} ({why or 'all sensors fresh'})")
-
-    def _fill_snapshot(self, s, setpoint_pa: float, cmd: TrackCommand, fan_rpm: float) -> None:
-        est, sn = s.estimate, self.snap
-        sn.t_s, sn.x_m, sn.y_m, sn.psi_rad = s.t_s, est.x_m, est.y_m, est.psi_rad
-        sn.v_mps, sn.vy_mps, sn.psi_dot_rps, sn.health = est.v_mps, est.vy_mps, est.psi_dot_rps, est.health
-        sn.dp_pa, sn.setpoint_pa = s.dp_pa, setpoint_pa
-        sn.omega1_cmd_rps, sn.omega2_cmd_rps, sn.fan_cmd_rpm = cmd.omega1_rps, cmd.omega2_rps, fan_rpm
 
     def refresh_idle(self) -> None:
         """While simulated time stands still: read the hardware without stepping it (no new
@@ -388,7 +361,7 @@ class Companion:
             cmd, fan = self.record.command, self.record.fan_rpm
         else:  # before the first tick the fan holds what the hardware started with: show the hold
             cmd, fan = TrackCommand(s.t_s, 0.0, 0.0), self.core.suction.initial_fan_rpm(sp)
-        self._fill_snapshot(s, sp, cmd, fan)
+        self.snap.take(s, sp, cmd, fan)
 
     def safe_state(self) -> None:
         """Tracks stopped, fan at the holding set-point (or what it holds now, if more)."""
@@ -405,53 +378,14 @@ class Companion:
         except Exception:
             pass
 
-    # --- the loop ---------------------------------------------------------------------------
+    # --- the process ---------------------------------------------------------------------------
     def stop(self) -> None:
         self._stop = True
 
     def run(self, duration_s: float | None = None, *, record_ticks: bool = False) -> None:
-        """Fixed-rate loop until stop() (or duration_s of wall time), then the safe state."""
-        period = 1.0 / self.params.ctrl_rate_hz
-        t0 = self.wall_clock()
-        next_t = t0
-        try:
-            while not self._stop:
-                now = self.wall_clock()
-                if duration_s is not None and now - t0 >= duration_s:
-                    break
-                if record_ticks:
-                    self.tick_wall.append(now)
-                self._period(now)
-                next_t += period
-                self._wait_until(next_t)
-                if next_t - self.wall_clock() < -0.1:  # overloaded: do not try to catch up a backlog
-                    next_t = self.wall_clock()
-        finally:
-            self.safe_state()
-
-    def _period(self, now: float) -> None:
-        """The ticks of one wall period (speedup of them), or an idle refresh."""
-        ticks = 0
-        for _ in range(self.speedup):
-            if self.hold_time_while_idle and self.idle:
-                break
-            self.tick()
-            ticks += 1
-        if not ticks:  # time stands still
-            if now >= self._keepalive_at:  # keep the link up (and find out if it is)
-                self._keepalive_at = now + 0.25
-                getattr(self.hw, "keepalive", lambda: None)()
-            self.refresh_idle()
-        self.vehicle.poll(now)
-
-    def _wait_until(self, next_t: float) -> None:
-        """Wait for the next tick, answering the link as soon as a datagram arrives (a mission
-        upload is one round trip per item)."""
-        delay = next_t - self.wall_clock()
-        while delay > 0:
-            if self.vehicle.wait_readable(delay):
-                self.vehicle.poll()
-            delay = next_t - self.wall_clock()
+        """The fixed-rate loop (companion/scheduler.py) until stop() or duration_s of wall
+        time, then the safe state."""
+        Scheduler(self, record_ticks=record_ticks).run(duration_s)
 
     def close(self) -> None:
         self.vehicle.close()

@@ -12,6 +12,7 @@ a fault and is handled by the mission executor (action: HOLD).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 from typing import TYPE_CHECKING, Callable
 
 from companion.messages import Health
@@ -54,11 +55,13 @@ class Failsafes:
     def __init__(self, items: list[Failsafe], on_event: Callable[[Failsafe, str], None]) -> None:
         self.items = items
         self.on_event = on_event
+        self._n_active = 0  # kept by update(): full_suction() is asked every control period
 
     def update(self, now: float) -> None:
         for fs in self.items:
             ev = fs.update(now)
             if ev:
+                self._n_active += 1 if ev == "triggered" else -1
                 self.on_event(fs, ev)
 
     @property
@@ -74,7 +77,7 @@ class Failsafes:
         return [f for f in self.items if f.active]
 
     def full_suction(self) -> bool:
-        return any(f.active and f.action() == "stop" for f in self.items)
+        return self._n_active > 0 and any(f.active and f.action() == "stop" for f in self.items)
 
 
 # --- the failsafes of this robot, declared -------------------------------------------------
@@ -99,7 +102,7 @@ class FailsafeSpec:
     def build(self, v: Companion) -> Failsafe:
         persist = (lambda: 0.0) if self.persist_param is None else (
             lambda: getattr(v.params, self.persist_param))
-        return Failsafe(self.name, lambda: self.trigger(v), persist,
+        return Failsafe(self.name, partial(self.trigger, v), persist,
                         lambda: getattr(v.params, self.action_param), self.text,
                         on_hardware_time=self.on_hardware_time)
 

@@ -32,6 +32,18 @@ class Endpoint(Protocol):
     def close(self) -> None: ...
 
 
+EndpointFactory = Callable[..., Endpoint]  # (vehicle, store, clock=, log=, on_command=) -> Endpoint
+
+
+def mavlink_endpoint(url: str) -> EndpointFactory:
+    """The MAVLink vehicle on a pymavlink connection URL (imported here: a process with no
+    link never opens one)."""
+    def make(core, store, **kw):
+        from companion.mavlink.vehicle import MavlinkVehicle
+        return MavlinkVehicle(core, store, url, **kw)
+    return make
+
+
 class LocalLink:
     """An endpoint with no ground station: missions are set in-process, messages dropped;
     a STATUSTEXT goes to the vehicle's own log (its ``log`` callback), as the MAVLink one's does."""

@@ -19,71 +19,11 @@ import numpy as np
 from scipy.optimize import brentq
 
 from companion import skid
+from companion.wong import TRACTION_USE_MAX, slip_for_force, track_force
 from companion.params import Params
 
 # 16-point Gauss-Legendre nodes and weights on [-1, 1] (crab_angle's integral along a track)
 _GL_Z, _GL_W = (tuple(float(v) for v in a) for a in np.polynomial.legendre.leggauss(16))
-
-# Largest share of mu F_N the controller asks of a track: Wong's law only reaches
-# mu F_N at infinite slip; 0.95 needs |i| l / K = 20 (i = 0.71 for Table 2).
-TRACTION_USE_MAX = 0.95
-
-
-# --- Wong's track force law -----------------------------------------------------------------
-def wong_ratio(x: float) -> float:
-    """g(x) = 1 - (1 - exp(-x)) / x for x = |i| l / K >= 0: the share of mu F_N a track
-    develops at slip i. g(0) = 0, g ~ x/2 for small x, g -> 1 - 1/x for large x."""
-    if x < 1e-4:
-        return x * (0.5 - x / 6.0)
-    return 1.0 - (1.0 - math.exp(-x)) / x
-
-
-def wong_ratio_inverse(g: float) -> float:
-    """x >= 0 with wong_ratio(x) = g, for 0 <= g < 1 (Newton from an asymptotic guess)."""
-    if g <= 0.0:
-        return 0.0
-    if g >= 1.0:
-        return math.inf
-    # Guess matches both ends: 2g for small g, 1/(1-g) as g -> 1.
-    x = g * (2.0 - g) / (1.0 - g)
-    for _ in range(30):
-        if x < 1e-4:
-            f = x * (0.5 - x / 6.0) - g
-            df = 0.5 - x / 3.0
-        else:
-            e = math.exp(-x)
-            f = 1.0 - (1.0 - e) / x - g
-            df = (1.0 - e - x * e) / (x * x)
-        step = f / df
-        x_new = x - step
-        if x_new <= 0.0:
-            x_new = 0.5 * x
-        if abs(x_new - x) <= 1e-12 * max(1.0, x):
-            return x_new
-        x = x_new
-    return x
-
-
-def track_force(i: float, fn: float, mu: float, l: float, K: float) -> float:
-    """Longitudinal tractive force of a track at slip i (N), Wong's law in sign form:
-    F = sign(i) mu F_N [1 - K/(|i| l) (1 - exp(-|i| l / K))]. Braking (i < 0) mirrors driving."""
-    if fn <= 0.0:
-        return 0.0
-    x = abs(i) * l / K
-    return math.copysign(mu * fn * wong_ratio(x), i)
-
-
-def slip_for_force(force: float, fn: float, mu: float, l: float, K: float) -> tuple[float, bool]:
-    """Inverse of track_force: the slip i that develops ``force``; and whether the force
-    asked had to be limited to TRACTION_USE_MAX mu F_N (saturated)."""
-    if fn <= 0.0:
-        return 0.0, force != 0.0
-    g = abs(force) / (mu * fn)
-    saturated = g > TRACTION_USE_MAX
-    if saturated:
-        g = TRACTION_USE_MAX
-    return math.copysign(wong_ratio_inverse(g) * K / l, force), saturated
-
 
 # --- the model ------------------------------------------------------------------------------
 @dataclass(frozen=True, slots=True)
@@ -105,6 +45,7 @@ class RobotModel:
     def __init__(self, p: Params) -> None:
         self.p = p
         self._turn_floor: float | None = None  # turn_floor_pa, computed on first use
+        self._dp_min_last: tuple[float, float] = (math.nan, math.nan)  # (psi, dp_min(psi))
         self.m, self.Iz, self.l, self.B, self.H = p.m, p.Iz, p.l, p.B, p.H
         self.r, self.K = p.r, p.K_shear
         self.mu, self.mu_f, self.mu_t = p.mu, p.mu_f, p.mu_t
@@ -405,6 +346,12 @@ class RobotModel:
     def dp_min(self, psi: float, gamma: float | None = None, a: float | None = None,
                form: str | None = None) -> float:
         """Minimum safe pressure difference dp_min(psi, gamma) of eq. 35 (Pa)."""
+        if gamma is None and a is None and form is None:
+            # One tick asks for the same heading's value 2-4 times (failsafe, suction, metrics):
+            # keep the last one (it cost 9% of a truth-mode run, bench/bench_core_speed.py).
+            if psi != self._dp_min_last[0]:
+                self._dp_min_last = (psi, max(self.dp_min_conditions(psi).values()))
+            return self._dp_min_last[1]
         return max(self.dp_min_conditions(psi, gamma, a, form).values())
 
     def dp_static(self, psi: float, gamma: float | None = None) -> float:

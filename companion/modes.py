@@ -106,7 +106,7 @@ class Auto(_Driving):
 
     def update(self, v: Companion, t: float) -> Reference | None:
         plan, ms = v.plan, v.mission
-        if plan is not None:
+        if plan is not None and plan.item_end_s:
             for seq in plan.items_done(t, v.reported):
                 v.reported.add(seq)
                 ms.send_reached(seq)

@@ -101,7 +101,7 @@ def fly(app: Companion, hw, scenario: Scenario, log: McapLog | None = None) -> F
         r = app.tick()
         tr = hw.read_truth
         ref = last_ref = r.reference or last_ref or scenario.trajectory.at(r.t_s)
-        ex, ey, epsi = tracking_errors(truth_estimate(tr), ref)
+        ex, ey, epsi = tracking_errors(tr, ref)  # the truth has the pose fields an estimate has
         dp_min_true = model.dp_min(tr.psi_rad)
         series.add(r.t_s, ex, ey, epsi, tr.dp_pa, dp_min_true, r.fan.setpoint_pa,
                    getattr(tr, "fan_rpm", math.nan), r.command.saturated)

@@ -20,7 +20,9 @@ import numpy as np
 import pytest
 
 from companion import model as mdl
-from companion.model import TRACTION_USE_MAX, RobotModel, track_force, slip_for_force, wong_ratio
+from companion import wong
+from companion.model import RobotModel
+from companion.wong import TRACTION_USE_MAX, slip_for_force, track_force, wong_ratio
 from companion.params import Params
 
 # --- Table 2 literals (deliberately not read from Params) ---------------------------------
@@ -268,11 +270,11 @@ def test_slip_for_force_lifted_track():
 
 
 def test_wong_ratio_inverse_edges():
-    assert mdl.wong_ratio_inverse(0.0) == 0.0
-    assert mdl.wong_ratio_inverse(-0.1) == 0.0
-    assert mdl.wong_ratio_inverse(1.0) == math.inf
+    assert wong.wong_ratio_inverse(0.0) == 0.0
+    assert wong.wong_ratio_inverse(-0.1) == 0.0
+    assert wong.wong_ratio_inverse(1.0) == math.inf
     for gg in (1e-8, 0.3, 0.9, 0.999):
-        assert wong_ratio(mdl.wong_ratio_inverse(gg)) == pytest.approx(gg, abs=1e-13)
+        assert wong_ratio(wong.wong_ratio_inverse(gg)) == pytest.approx(gg, abs=1e-13)
 
 
 def test_model_methods_wrap_the_functions(geo):
