@@ -24,12 +24,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Callable
 
+from pymavlink.dialects.v20 import common as ml
+
 from mission.items import (GLOBAL_FRAMES, MISSION_ACCEPTED, MISSION_DENIED, MISSION_ERROR,
                            MISSION_INVALID_SEQUENCE, MISSION_NO_SPACE, MISSION_OPERATION_CANCELLED,
                            MISSION_UNSUPPORTED, MissionError, MissionItem, WallMap, check_item,
                            check_mission, has_home, is_home_item)
 
-TYPE_MISSION, TYPE_FENCE, TYPE_RALLY, TYPE_ALL = 0, 1, 2, 255
+TYPE_MISSION, TYPE_FENCE, TYPE_RALLY, TYPE_ALL = (ml.MAV_MISSION_TYPE_MISSION, ml.MAV_MISSION_TYPE_FENCE,
+                                              ml.MAV_MISSION_TYPE_RALLY, ml.MAV_MISSION_TYPE_ALL)
 # MISSION_STATE
 STATE_NO_MISSION, STATE_NOT_STARTED, STATE_ACTIVE, STATE_PAUSED, STATE_COMPLETE = 1, 2, 3, 4, 5
 

@@ -24,10 +24,13 @@ import zlib
 from pathlib import Path
 from typing import Callable
 
+from pymavlink.dialects.v20 import common as ml
+
 from companion.params import SPECS, Params, ParamSpec
 
 HIDDEN_GROUPS = {"sensors", "sim"}
-MAV_PARAM_TYPE_UINT8, MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32 = 1, 6, 9
+MAV_PARAM_TYPE_UINT8, MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32 = (
+    ml.MAV_PARAM_TYPE_UINT8, ml.MAV_PARAM_TYPE_INT32, ml.MAV_PARAM_TYPE_REAL32)
 
 
 def param_id_of(name: str) -> str:
