@@ -18,10 +18,14 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))  # skfuzzy_adapter
 
 from companion import fuzzy as fz  # noqa: E402
+from companion.fuzzy_reference import RULE_NAMES, load_rules, reference_levels  # noqa: E402
 from companion.params import Params  # noqa: E402
+from skfuzzy_adapter import skfuzzy_levels, skfuzzy_system  # noqa: E402
 
 
 def per_call_us(fn, points, repeat: int = 1) -> float:
@@ -41,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--grid", type=int, default=fz.DEFAULT_GRID)
     a = ap.parse_args(argv)
 
-    rb = fz.load_rules(a.rules)
+    rb = load_rules(a.rules)
     rng = np.random.default_rng(0)
     pts = [(float(x), float(y)) for x, y in rng.uniform(-1.0, 1.0, (20000, 2))]
     print(f"rule base {rb.name!r}, 2 inputs x 5 sets, 25 rules, 3 outputs; "
@@ -50,24 +54,24 @@ def main(argv: list[str] | None = None) -> int:
     try:
         import skfuzzy  # noqa: F401
         from skfuzzy import control  # noqa: F401
-        fz.skfuzzy_system(rb)  # build once, outside the timing
+        skfuzzy_system(rb)  # build once, outside the timing
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            us = per_call_us(lambda x, y: fz.skfuzzy_levels(rb, x, y), pts[: a.skf_evals])
+            us = per_call_us(lambda x, y: skfuzzy_levels(rb, x, y), pts[: a.skf_evals])
         print(f"scikit-fuzzy ControlSystemSimulation  {us:12.1f} us/eval")
     except ImportError as e:
         print(f"scikit-fuzzy control API unavailable ({e}); skipped")
 
-    us = per_call_us(lambda x, y: fz.reference_levels(rb, x, y), pts[:300])
+    us = per_call_us(lambda x, y: reference_levels(rb, x, y), pts[:300])
     print(f"numpy Mamdani reference, scalar call  {us:12.1f} us/eval")
     X = np.array([p[0] for p in pts[:4000]])
     Y = np.array([p[1] for p in pts[:4000]])
     t0 = time.perf_counter()
-    ref = fz.reference_levels(rb, X, Y)
+    ref = reference_levels(rb, X, Y)
     print(f"numpy Mamdani reference, vectorised   {(time.perf_counter() - t0) / len(X) * 1e6:12.1f} "
           "us/point")
 
-    p = Params(fuzzy_rules=rb.name) if rb.name in fz.RULE_NAMES else Params()
+    p = Params(fuzzy_rules=rb.name) if rb.name in RULE_NAMES else Params()
     for interp in ("triangles", "bilinear"):
         n = a.grid
         if interp == "triangles" and (n - 1) % 8:

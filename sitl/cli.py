@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 from companion.params import Params, describe_table
+from sitl import tables
 
 DEFAULT_LOG_DIR = Path("runs")
 
@@ -29,26 +30,14 @@ TABLE_ROWS = (
     ("min_pressure_margin_pa", "{:.0f}"), ("mean_pressure_pa", "{:.0f}"), ("fan_effort", "{:.4f}"),
     ("saturated_share", "{:.3f}"), ("sim_time_s", "{:.1f}"), ("wall_time_s", "{:.2f}"), ("speedup", "{:.0f}"),
 )
-
-
-def _fmt(v, fmt: str) -> str:
-    if v is None:
-        return "-"
-    try:
-        return fmt.format(v)
-    except (ValueError, TypeError):
-        return str(v)
+_TABLE_FORMAT = dict(TABLE_ROWS)
 
 
 def format_table(results: list[dict]) -> str:
-    heads = [f"{r['scenario']}/{r['controller']}" for r in results]
-    w0 = max(len(k) for k, _ in TABLE_ROWS)
-    widths = [max(len(h), 10) for h in heads]
-    lines = [" " * w0 + "  " + "  ".join(h.rjust(w) for h, w in zip(heads, widths))]
-    for key, fmt in TABLE_ROWS:
-        cells = [_fmt(r.get(key), fmt).rjust(w) for r, w in zip(results, widths)]
-        lines.append(key.ljust(w0) + "  " + "  ".join(cells))
-    return "\n".join(lines)
+    """The metrics of runs side by side, one column per run."""
+    return tables.metric_columns([f"{r['scenario']}/{r['controller']}" for r in results],
+                                 [key for key, _ in TABLE_ROWS],
+                                 lambda i, key: tables.fmt(results[i].get(key), _TABLE_FORMAT[key]))
 
 
 def _params_for(scn, args, controller: str | None) -> Params:

@@ -31,283 +31,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from companion.mcap_recover import LogData, read_log
-from sitl.metrics import SETTLE_EPSI_RAD, SETTLE_EY_M, pressure_metrics, tracking_metrics
-
-DPI = 100
-LEVEL_MARK = {"warning": ("tab:orange", "--"), "error": ("tab:red", "-"), "fatal": ("tab:red", "-")}
-PLANT_EVENTS = ("detached", "tipped", "slid")
-
-
-# ---------------------------------------------------------------------------------------
-# Metrics
-# ---------------------------------------------------------------------------------------
-def _aligned(log: LogData, *topics: str) -> int:
-    """Samples common to the topics (a cut-short log may end one channel a sample early)."""
-    return min(len(log.series[t]["t_s"]) for t in topics)
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
-
-
-def log_metrics(log: LogData) -> dict[str, Any]:
-    """The runner's summary metrics, recomputed from the log (keys as in `sitl run --json`)."""
-    run = log.metadata.get("run", {})
-    m: dict[str, Any] = {"scenario": run.get("scenario"), "controller": run.get("controller")}
-    ends = [e for e in log.events if e.message.startswith("run end:")]
-    plant = {e.message.split(":", 1)[1].strip() for e in log.events if e.message.startswith("plant event:")}
-    m["completed"] = (ends[-1].message.endswith("completed") and not plant) if ends else False
-    for name in PLANT_EVENTS:
-        m[name] = name in plant
-    if log.has("/errors"):
-        e = log.series["/errors"]
-        m.update(tracking_metrics(e["t_s"], e["ey_m"], e["epsi_rad"]))
-    m["converged"] = m.get("settling_time_s") is not None and m["completed"]
-    if log.has("/pressure") and log.has("/truth"):
-        n = _aligned(log, "/pressure", "/truth")
-        pr, tr = log.series["/pressure"], log.series["/truth"]
-        fan_max = log.param("fan_max_rpm")
-        m.update(pressure_metrics(pr["dp_pa"][:n], pr["dp_min_pa"][:n], tr["fan_rpm"][:n],
-                                  float(fan_max) if fan_max is not None else math.nan))
-    if log.has("/commands"):
-        m["saturated_share"] = float(np.mean(log.series["/commands"]["saturated"]))
-    m["estimator"] = log.param("estimator")
-    if log.has("/estimate") and log.has("/truth"):
-        n = _aligned(log, "/estimate", "/truth")
-        es, tr = log.series["/estimate"], log.series["/truth"]
-        dx, dy = es["x_m"][:n] - tr["x_m"][:n], es["y_m"][:n] - tr["y_m"][:n]
-        dpsi = _wrap(es["psi_rad"][:n] - tr["psi_rad"][:n])
-        m["est_position_rmse_m"] = float(np.sqrt(np.mean(dx * dx + dy * dy)))
-        m["est_heading_rmse_deg"] = float(np.degrees(np.sqrt(np.mean(dpsi * dpsi))))
-        m["estimator_events"] = [f"{e.t_s:.2f} s: {e.message}" for e in log.events
-                                 if e.message.startswith("estimator")]
-    m["sim_time_s"] = ends[-1].t_s if ends else log.last_t_s
-    return m
-
-
-def sample_rate_note(log: LogData) -> str | None:
-    log_hz, ctrl_hz = log.param("log_rate_hz"), log.param("ctrl_rate_hz")
-    if log_hz is None or ctrl_hz is None or abs(log_hz - ctrl_hz) < 1e-9:
-        return None
-    return (f"logged at {log_hz:g} Hz, the runner's metrics use every {ctrl_hz:g} Hz control tick: "
-            "same definitions on fewer samples (settling time within one log period)")
-
-
-# ---------------------------------------------------------------------------------------
-# Plots
-# ---------------------------------------------------------------------------------------
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
-def _mark_events(ax, log: LogData) -> None:
-    for e in log.events:
-        if e.level in LEVEL_MARK:
-            color, ls = LEVEL_MARK[e.level]
-            ax.axvline(e.t_s, color=color, ls=ls, lw=0.8, alpha=0.7)
-
-
-def _label(log: LogData) -> str:
-    run = log.metadata.get("run", {})
-    if run.get("scenario"):
-        return f"{run.get('scenario')}/{str(run.get('controller', '?')).upper()}"
-    return Path(log.path).stem
-
-
-def _save(fig, path: Path) -> str:
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    _plt().close(fig)
-    return str(path)
-
-
-def plot_log(log: LogData, out_dir: Path) -> dict[str, str]:
-    """The PNG plots of one log; returns {name: path}."""
-    plt = _plt()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    S, files = log.series, {}
-    title = _label(log) + ("  (log cut short)" if log.truncated else "")
-    if log.has("/truth"):
-        fig, ax = plt.subplots(figsize=(6.5, 6))
-        if log.has("/reference"):
-            ax.plot(S["/reference"]["x_m"], S["/reference"]["y_m"], "k--", lw=1, label="reference")
-        tr = S["/truth"]
-        ax.plot(tr["x_m"], tr["y_m"], "tab:blue", lw=1.5, label="robot (truth)")
-        if log.has("/estimate"):
-            ax.plot(S["/estimate"]["x_m"], S["/estimate"]["y_m"], "tab:green", lw=0.8, alpha=0.8, label="estimate")
-        ax.plot(tr["x_m"][0], tr["y_m"][0], "go", label="start")
-        ax.plot(tr["x_m"][-1], tr["y_m"][-1], "rs", label="end")
-        for e in log.events:
-            if e.level in LEVEL_MARK:
-                k = min(np.searchsorted(tr["t_s"], e.t_s), len(tr["t_s"]) - 1)
-                ax.plot(tr["x_m"][k], tr["y_m"][k], "x", color=LEVEL_MARK[e.level][0], ms=9)
-        ax.set_xlabel("x on the wall (m)"), ax.set_ylabel("y on the wall (m)")
-        ax.set_aspect("equal", adjustable="datalim"), ax.grid(alpha=0.3), ax.legend(fontsize=8)
-        ax.set_title(title)
-        files["path"] = _save(fig, out_dir / "path.png")
-    if log.has("/errors"):
-        e = S["/errors"]
-        fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-        for ax, key, scale, unit, band in ((axs[0], "ex_m", 100.0, "e_x (cm)", None),
-                                           (axs[1], "ey_m", 100.0, "e_y (cm)", SETTLE_EY_M * 100.0),
-                                           (axs[2], "epsi_rad", 180.0 / math.pi, "e_psi (deg)",
-                                            math.degrees(SETTLE_EPSI_RAD))):
-            ax.plot(e["t_s"], e[key] * scale, lw=1)
-            if band:
-                ax.axhspan(-band, band, color="tab:green", alpha=0.12, lw=0)
-            ax.set_ylabel(unit), ax.grid(alpha=0.3)
-            _mark_events(ax, log)
-        axs[0].set_title(title + ": tracking errors (green: settling band)")
-        axs[-1].set_xlabel("time (s)")
-        files["errors"] = _save(fig, out_dir / "errors.png")
-    if log.has("/truth"):
-        tr = S["/truth"]
-        fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-        axs[0].plot(tr["t_s"], tr["vx_mps"], label="v (truth)")
-        axs[1].plot(tr["t_s"], tr["psi_dot_rps"], label="psi_dot (truth)")
-        if log.has("/reference"):
-            ref = S["/reference"]
-            axs[0].plot(ref["t_s"], ref["v_mps"], "k--", lw=1, label="reference")
-            axs[1].plot(ref["t_s"], ref["psi_dot_rps"], "k--", lw=1, label="reference")
-        if log.has("/estimate"):
-            es = S["/estimate"]
-            axs[0].plot(es["t_s"], es["v_mps"], lw=0.7, alpha=0.8, label="estimate")
-            axs[1].plot(es["t_s"], es["psi_dot_rps"], lw=0.7, alpha=0.8, label="estimate")
-        axs[2].plot(tr["t_s"], tr["omega1_rps"], label="omega1")
-        axs[2].plot(tr["t_s"], tr["omega2_rps"], label="omega2")
-        for ax, unit in zip(axs, ("forward speed (m/s)", "yaw rate (rad/s)", "sprocket speed (rad/s)")):
-            ax.set_ylabel(unit), ax.grid(alpha=0.3), ax.legend(fontsize=8)
-            _mark_events(ax, log)
-        axs[0].set_title(title + ": speeds")
-        axs[-1].set_xlabel("time (s)")
-        files["speeds"] = _save(fig, out_dir / "speeds.png")
-    if log.has("/commands"):
-        c = S["/commands"]
-        fig, axs = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
-        axs[0].plot(c["t_s"], c["omega1_cmd_rps"], label="omega1 command")
-        axs[0].plot(c["t_s"], c["omega2_cmd_rps"], label="omega2 command")
-        sat = c["saturated"] > 0.5
-        if sat.any():
-            axs[0].fill_between(c["t_s"], 0, 1, where=sat, color="tab:red", alpha=0.15,
-                                transform=axs[0].get_xaxis_transform(), label="saturated")
-        axs[1].plot(c["t_s"], c["fan_cmd_rpm"], "tab:purple", label="fan command")
-        if log.has("/truth"):
-            axs[1].plot(S["/truth"]["t_s"], S["/truth"]["fan_rpm"], "k", lw=0.7, alpha=0.6, label="fan (truth)")
-        axs[0].set_ylabel("sprocket command (rad/s)"), axs[1].set_ylabel("fan (rpm)")
-        for ax in axs:
-            ax.grid(alpha=0.3), ax.legend(fontsize=8)
-            _mark_events(ax, log)
-        axs[0].set_title(title + ": commands")
-        axs[-1].set_xlabel("time (s)")
-        files["commands"] = _save(fig, out_dir / "commands.png")
-    if log.has("/pressure"):
-        p = S["/pressure"]
-        fig, axs = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
-        axs[0].plot(p["t_s"], p["dp_pa"], label="dp")
-        axs[0].plot(p["t_s"], p["setpoint_pa"], "k--", lw=1, label="set-point")
-        axs[0].plot(p["t_s"], p["dp_min_pa"], "tab:red", lw=1, label="dp_min (safe minimum)")
-        axs[1].plot(p["t_s"], p["margin_pa"], "tab:green")
-        axs[1].axhline(0.0, color="tab:red", lw=0.8)
-        axs[0].set_ylabel("pressure (Pa)"), axs[1].set_ylabel("margin dp - dp_min (Pa)")
-        for ax in axs:
-            ax.grid(alpha=0.3)
-            _mark_events(ax, log)
-        axs[0].legend(fontsize=8)
-        axs[0].set_title(title + ": suction")
-        axs[-1].set_xlabel("time (s)")
-        files["pressure"] = _save(fig, out_dir / "pressure.png")
-    if log.has("/estimate") and log.has("/truth"):
-        n = _aligned(log, "/estimate", "/truth")
-        es, tr = S["/estimate"], S["/truth"]
-        t = tr["t_s"][:n]
-        fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-        dx = (es["x_m"][:n] - tr["x_m"][:n]) * 100.0
-        dy = (es["y_m"][:n] - tr["y_m"][:n]) * 100.0
-        dpsi = np.degrees(_wrap(es["psi_rad"][:n] - tr["psi_rad"][:n]))
-        for ax, d, sig, unit in ((axs[0], dx, es.get("pos_sigma_m"), "x error (cm)"),
-                                 (axs[1], dy, es.get("pos_sigma_m"), "y error (cm)"),
-                                 (axs[2], dpsi, es.get("psi_sigma_rad"), "heading error (deg)")):
-            ax.plot(t, d, lw=1, label="estimate - truth")
-            if sig is not None:
-                s = 3.0 * sig[:n] * (100.0 if "cm" in unit else 180.0 / math.pi)
-                ax.fill_between(t, -s, s, color="tab:gray", alpha=0.2, lw=0, label="3 sigma")
-            ax.set_ylabel(unit), ax.grid(alpha=0.3)
-            _mark_events(ax, log)
-        axs[0].legend(fontsize=8)
-        axs[0].set_title(title + ": estimate against truth")
-        axs[-1].set_xlabel("time (s)")
-        files["estimate"] = _save(fig, out_dir / "estimate.png")
-    return files
-
-
-def plot_compare(logs: list[LogData], out_dir: Path) -> dict[str, str]:
-    """Overlays of several logs: path, errors, pressure, commands."""
-    plt = _plt()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    labels = [_label(lg) for lg in logs]
-    if len(set(labels)) < len(labels):
-        labels = [f"{lab} ({Path(lg.path).stem})" for lab, lg in zip(labels, logs)]
-    files = {}
-    fig, ax = plt.subplots(figsize=(6.5, 6))
-    ref = next((lg for lg in logs if lg.has("/reference")), None)
-    if ref is not None:
-        ax.plot(ref.series["/reference"]["x_m"], ref.series["/reference"]["y_m"], "k--", lw=1, label="reference")
-    for lg, lab in zip(logs, labels):
-        if lg.has("/truth"):
-            ax.plot(lg.series["/truth"]["x_m"], lg.series["/truth"]["y_m"], lw=1.3, label=lab)
-    ax.set_xlabel("x on the wall (m)"), ax.set_ylabel("y on the wall (m)")
-    ax.set_aspect("equal", adjustable="datalim"), ax.grid(alpha=0.3), ax.legend(fontsize=8)
-    files["path"] = _save(fig, out_dir / "compare_path.png")
-
-    fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-    for lg, lab in zip(logs, labels):
-        if lg.has("/errors"):
-            e = lg.series["/errors"]
-            axs[0].plot(e["t_s"], e["ex_m"] * 100.0, lw=1, label=lab)
-            axs[1].plot(e["t_s"], e["ey_m"] * 100.0, lw=1, label=lab)
-            axs[2].plot(e["t_s"], np.degrees(e["epsi_rad"]), lw=1, label=lab)
-    for ax, unit in zip(axs, ("e_x (cm)", "e_y (cm)", "e_psi (deg)")):
-        ax.set_ylabel(unit), ax.grid(alpha=0.3)
-    axs[0].legend(fontsize=8), axs[-1].set_xlabel("time (s)")
-    files["errors"] = _save(fig, out_dir / "compare_errors.png")
-
-    fig, axs = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
-    for lg, lab in zip(logs, labels):
-        if lg.has("/pressure"):
-            p = lg.series["/pressure"]
-            line, = axs[0].plot(p["t_s"], p["dp_pa"], lw=1, label=f"{lab} dp")
-            axs[0].plot(p["t_s"], p["dp_min_pa"], lw=0.8, ls=":", color=line.get_color(), label=f"{lab} dp_min")
-            axs[1].plot(p["t_s"], p["margin_pa"], lw=1, color=line.get_color(), label=lab)
-    axs[1].axhline(0.0, color="tab:red", lw=0.8)
-    axs[0].set_ylabel("pressure (Pa)"), axs[1].set_ylabel("margin (Pa)")
-    for ax in axs:
-        ax.grid(alpha=0.3), ax.legend(fontsize=7)
-    axs[-1].set_xlabel("time (s)")
-    files["pressure"] = _save(fig, out_dir / "compare_pressure.png")
-
-    fig, axs = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
-    for lg, lab in zip(logs, labels):
-        if lg.has("/commands"):
-            c = lg.series["/commands"]
-            axs[0].plot(c["t_s"], c["omega1_cmd_rps"], lw=1, label=lab)
-            axs[1].plot(c["t_s"], c["omega2_cmd_rps"], lw=1, label=lab)
-    axs[0].set_ylabel("omega1 command (rad/s)"), axs[1].set_ylabel("omega2 command (rad/s)")
-    for ax in axs:
-        ax.grid(alpha=0.3), ax.legend(fontsize=8)
-    axs[-1].set_xlabel("time (s)")
-    files["commands"] = _save(fig, out_dir / "compare_commands.png")
-    return files
+from sitl import tables
+from sitl.plots import plot_compare, plot_log
+from sitl.review_log import log_label, log_metrics, sample_rate_note
 
 
 # ---------------------------------------------------------------------------------------
@@ -319,7 +50,7 @@ def review_one(log: LogData, out_dir: Path | None) -> dict[str, Any]:
         status = f"cut short: readable up to t = {log.last_t_s if log.last_t_s is not None else 0.0:.2f} s ({log.error})"
     out = {
         "path": log.path,
-        "label": _label(log),
+        "label": log_label(log),
         "complete": not log.truncated,
         "cut_short": log.truncated,
         "status": status,
@@ -360,14 +91,8 @@ def review(paths: list[Path], out_dir: Path, compare: bool = False) -> dict[str,
 # ---------------------------------------------------------------------------------------
 # Text and command line
 # ---------------------------------------------------------------------------------------
-def _fmt(v) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, bool):
-        return str(v)
-    if isinstance(v, float):
-        return f"{v:.6g}"
-    return str(v)
+def _value(v: Any) -> str:
+    return tables.fmt(v, "{:.6g}" if isinstance(v, float) else "{}")
 
 
 METRIC_KEYS = ("completed", "converged", "detached", "tipped", "slid", "settling_time_s", "overshoot_m",
@@ -394,13 +119,9 @@ def format_review(result: dict[str, Any]) -> str:
         if r["plots"]:
             lines.append("plots: " + ", ".join(r["plots"].values()))
     keys = [k for k in METRIC_KEYS if any(k in r["metrics"] for r in logs)]
-    w0 = max(len(k) for k in keys)
-    heads = [r["label"] for r in logs]
-    widths = [max(len(h), 12) for h in heads]
     lines.append("")
-    lines.append(" " * w0 + "  " + "  ".join(h.rjust(w) for h, w in zip(heads, widths)))
-    for k in keys:
-        lines.append(k.ljust(w0) + "  " + "  ".join(_fmt(r["metrics"].get(k)).rjust(w) for r, w in zip(logs, widths)))
+    lines.append(tables.metric_columns([r["label"] for r in logs], keys,
+                                       lambda i, k: _value(logs[i]["metrics"].get(k))))
     if "compare" in result:
         lines.append("compare plots: " + ", ".join(result["compare"]["plots"].values()))
     return "\n".join(lines)

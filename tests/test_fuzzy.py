@@ -1,4 +1,6 @@
-"""The FLCT gain scheduler (companion/fuzzy.py): rule bases, reference, lookup surface."""
+"""The FLCT gain scheduler: rule bases and the reference Mamdani (companion/fuzzy_reference.py),
+checked against scikit-fuzzy (tests/skfuzzy_adapter.py); the lookup surface and the scheduler
+in the loop (companion/fuzzy.py); the surface plots (sitl/plots.py)."""
 
 from __future__ import annotations
 
@@ -10,11 +12,15 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # skfuzzy_adapter
 
 from companion import fuzzy as fz  # noqa: E402
+from companion import fuzzy_reference as fr  # noqa: E402
 from companion.params import Params  # noqa: E402
+from sitl.plots import render_surfaces  # noqa: E402
+from skfuzzy_adapter import skfuzzy_levels  # noqa: E402  (tests/skfuzzy_adapter.py)
 
-# Table 1 of paper-model.md section 6, as printed: rows e_psi, columns ey, "Ky/Kpsi/Kp".
+# Table 1 of docs/model.md section 6, as printed: rows e_psi, columns ey, "Ky/Kpsi/Kp".
 TABLE1 = [
     ["1/3/3", "2/2/4", "3/1/5", "2/2/4", "1/3/3"],
     ["2/4/2", "3/3/3", "4/2/4", "3/3/3", "2/4/2"],
@@ -26,15 +32,15 @@ TABLE1 = [
 
 @pytest.fixture(scope="module")
 def bases():
-    return {n: fz.load_rules(n) for n in fz.RULE_NAMES}
+    return {n: fr.load_rules(n) for n in fr.RULE_NAMES}
 
 
 # --- rule bases as data ----------------------------------------------------------------
 
 def test_printed_is_table1_with_rows_epsi(bases):
     rb = bases["printed"]
-    for r, epsi_set in enumerate(fz.SETS):
-        for c, ey_set in enumerate(fz.SETS):
+    for r, epsi_set in enumerate(fr.SETS):
+        for c, ey_set in enumerate(fr.SETS):
             want = tuple(int(v) for v in TABLE1[r][c].split("/"))
             assert rb.cell(ey_set, epsi_set) == want, (epsi_set, ey_set)
     # e.g. e_psi big, ey zero: Ky 3, Kpsi 1, Kp 5
@@ -43,21 +49,21 @@ def test_printed_is_table1_with_rows_epsi(bases):
 
 def test_transposed_is_the_printed_cells_read_with_rows_ey(bases):
     p, t = bases["printed"], bases["transposed"]
-    for out in fz.OUTPUTS:
+    for out in fr.OUTPUTS:
         assert np.array_equal(t.table(out), p.table(out).T)
     assert t.cell("NB", "Z") == (3, 1, 5)
 
 
 def test_every_shipped_table_is_sign_symmetric(bases):
     for name, rb in bases.items():
-        assert fz.is_sign_symmetric(rb), name
+        assert fr.is_sign_symmetric(rb), name
         t = rb.stacked()
         assert t.min() >= 1 and t.max() <= 5
 
 
 def test_unknown_rule_base_name_is_refused():
     with pytest.raises(ValueError, match="unknown rule base 'sideways'"):
-        fz.load_rules("sideways")
+        fr.load_rules("sideways")
 
 
 def _write(tmp_path: Path, cells: dict, **over) -> Path:
@@ -73,54 +79,39 @@ def _write(tmp_path: Path, cells: dict, **over) -> Path:
 
 
 def _good_cells() -> dict:
-    return {s: list(row) for s, row in zip(fz.SETS, TABLE1)}
+    return {s: list(row) for s, row in zip(fr.SETS, TABLE1)}
 
 
 def test_well_formed_file_loads(tmp_path):
-    rb = fz.load_rules(_write(tmp_path, _good_cells()))
-    assert rb.same_tables(fz.load_rules("printed"))
+    rb = fr.load_rules(_write(tmp_path, _good_cells()))
+    assert rb.same_tables(fr.load_rules("printed"))
 
 
-def test_wrong_row_length_is_refused(tmp_path):
+# A malformed [cells] table: (row set, cell index or None for the whole row, the new row or
+# cell, or None to delete the row) and the message, which follows the file's name.
+BAD_CELLS = {
+    "wrong_row_length": ("NM", None, TABLE1[1][:4], "row e_psi=NM has 4 cells, expected 5"),
+    "missing_row": ("PB", None, None, "[cells]: row e_psi=PB is missing"),
+    "level_outside_1_to_5": ("PM", 4, "2/4/6", "cell [e_psi=PM, ey=PB]: Kp level 6 is outside 1..5"),
+    "cell_with_two_levels": ("Z", 0, "3/5", "cell [e_psi=Z, ey=NB]: '3/5' has 2 levels"),
+    "non_integer_level": ("Z", 1, "4/x/2", "cell [e_psi=Z, ey=NM]: Kpsi level 'x' is not an integer"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_CELLS))
+def test_malformed_cells_are_refused_naming_the_file_and_the_cell(tmp_path, case):
+    row, col, value, message = BAD_CELLS[case]
     cells = _good_cells()
-    cells["NM"] = cells["NM"][:4]
+    if value is None:
+        del cells[row]
+    elif col is None:
+        cells[row] = list(value)
+    else:
+        cells[row][col] = value
     p = _write(tmp_path, cells)
     with pytest.raises(ValueError) as e:
-        fz.load_rules(p)
-    assert str(p) in str(e.value) and "row e_psi=NM has 4 cells, expected 5" in str(e.value)
-
-
-def test_missing_row_is_refused(tmp_path):
-    cells = _good_cells()
-    del cells["PB"]
-    p = _write(tmp_path, cells)
-    with pytest.raises(ValueError, match=r"bad\.toml: \[cells\]: row e_psi=PB is missing"):
-        fz.load_rules(p)
-
-
-def test_level_outside_1_to_5_is_refused(tmp_path):
-    cells = _good_cells()
-    cells["PM"][4] = "2/4/6"
-    p = _write(tmp_path, cells)
-    with pytest.raises(ValueError) as e:
-        fz.load_rules(p)
-    msg = str(e.value)
-    assert str(p) in msg and "cell [e_psi=PM, ey=PB]" in msg and "Kp level 6 is outside 1..5" in msg
-
-
-def test_cell_with_two_levels_is_refused(tmp_path):
-    cells = _good_cells()
-    cells["Z"][0] = "3/5"
-    p = _write(tmp_path, cells)
-    with pytest.raises(ValueError, match=r"cell \[e_psi=Z, ey=NB\]: '3/5' has 2 levels"):
-        fz.load_rules(p)
-
-
-def test_non_integer_level_is_refused(tmp_path):
-    cells = _good_cells()
-    cells["Z"][1] = "4/x/2"
-    with pytest.raises(ValueError, match=r"cell \[e_psi=Z, ey=NM\]: Kpsi level 'x' is not an integer"):
-        fz.load_rules(_write(tmp_path, cells))
+        fr.load_rules(p)
+    assert str(e.value).startswith(f"{p}: {message}")
 
 
 def test_unknown_row_set_name_is_refused(tmp_path):
@@ -128,46 +119,46 @@ def test_unknown_row_set_name_is_refused(tmp_path):
     cells["XB"] = cells.pop("NB")
     p = _write(tmp_path, cells)
     with pytest.raises(ValueError) as e:
-        fz.load_rules(p)
+        fr.load_rules(p)
     assert str(p) in str(e.value) and "unknown set name 'XB'" in str(e.value)
 
 
 def test_unknown_column_set_name_is_refused(tmp_path):
     p = _write(tmp_path, _good_cells(), column_sets='["NB", "NM", "ZE", "PM", "PB"]')
     with pytest.raises(ValueError, match=r"bad\.toml: column_sets: unknown set name 'ZE'"):
-        fz.load_rules(p)
+        fr.load_rules(p)
 
 
 def test_bad_orientation_is_refused(tmp_path):
     p = _write(tmp_path, _good_cells(), columns='"e_psi"')
     with pytest.raises(ValueError, match="columns = 'e_psi': must be the other input"):
-        fz.load_rules(p)
+        fr.load_rules(p)
 
 
 def test_column_order_is_honoured(tmp_path):
-    cells = {s: list(reversed(row)) for s, row in zip(fz.SETS, TABLE1)}
+    cells = {s: list(reversed(row)) for s, row in zip(fr.SETS, TABLE1)}
     p = _write(tmp_path, cells, column_sets='["PB", "PM", "Z", "NM", "NB"]')
-    assert fz.load_rules(p).same_tables(fz.load_rules("printed"))
+    assert fr.load_rules(p).same_tables(fr.load_rules("printed"))
 
 
 # --- agreement with the prose of 3.2.2 --------------------------------------------------
 
 def test_prose_agreement_counts(bases):
-    got = {n: fz.prose_agreement(rb) for n, rb in bases.items()}
+    got = {n: fr.prose_agreement(rb) for n, rb in bases.items()}
     yes = {n: sorted(k for k, v in r.items() if v) for n, r in got.items()}
     print("\nprose agreement (trend reading):", {n: f"{len(v)}/6 {v}" for n, v in yes.items()})
     assert yes["printed"] == ["Kp_falls_with_ey", "Ky_falls_with_epsi"]
     assert yes["transposed"] == ["Kp_falls_with_epsi", "Kpsi_falls_with_ey",
                                  "Kpsi_rises_with_epsi", "Ky_falls_with_epsi"]
     assert len(yes["prose"]) == 6
-    assert [len(yes[n]) for n in fz.RULE_NAMES] == [2, 4, 6]  # as paper-model.md says
+    assert [len(yes[n]) for n in fr.RULE_NAMES] == [2, 4, 6]  # as docs/model.md says
 
 
 def test_prose_agreement_with_joint_reading_of_the_kp_sentence(bases):
     # Read "Kp small when both are large, large when both are small" as two statements
     # about the corners and the centre: Table 1's Kp is 3 at both, so neither reading of
     # Table 1 meets them, and the counts drop to 1 and 3.
-    counts = [sum(fz.prose_agreement(bases[n], "corners").values()) for n in fz.RULE_NAMES]
+    counts = [sum(fr.prose_agreement(bases[n], "corners").values()) for n in fr.RULE_NAMES]
     assert counts == [1, 3, 6]
 
 
@@ -175,17 +166,17 @@ def test_prose_agreement_with_joint_reading_of_the_kp_sentence(bases):
 
 def test_membership_functions_partition_unity():
     x = np.linspace(-1.2, 1.2, 97)
-    assert np.allclose(fz.input_memberships(x).sum(axis=-1), 1.0)
+    assert np.allclose(fr.input_memberships(x).sum(axis=-1), 1.0)
     y = np.linspace(0.0, 1.0, 101)
-    assert np.allclose(fz.output_memberships(y).sum(axis=-1), 1.0)
+    assert np.allclose(fr.output_memberships(y).sum(axis=-1), 1.0)
 
 
 def test_single_rule_centroids():
     # at a set peak exactly one rule fires with strength 1: the centroid of its level
-    rb = fz.load_rules("printed")
-    lv = fz.reference_levels(rb, 0.0, 0.0)  # (ey Z, e_psi Z) = 5/3/3
+    rb = fr.load_rules("printed")
+    lv = fr.reference_levels(rb, 0.0, 0.0)  # (ey Z, e_psi Z) = 5/3/3
     assert lv == pytest.approx([11 / 12, 0.5, 0.5], abs=1e-9)
-    lv = fz.reference_levels(rb, 1.0, 1.0)  # (PB, PB) = 1/3/3
+    lv = fr.reference_levels(rb, 1.0, 1.0)  # (PB, PB) = 1/3/3
     assert lv == pytest.approx([1 / 12, 0.5, 0.5], abs=1e-9)
 
 
@@ -204,8 +195,8 @@ def test_numpy_reference_matches_scikit_fuzzy_control(bases):
     for name in ("printed", "prose"):
         rb = bases[name]
         pts = _probe_points()
-        sk = np.array([fz.skfuzzy_levels(rb, x, y) for x, y in pts])
-        ref = fz.reference_levels(rb, [p[0] for p in pts], [p[1] for p in pts])
+        sk = np.array([skfuzzy_levels(rb, x, y) for x, y in pts])
+        ref = fr.reference_levels(rb, [p[0] for p in pts], [p[1] for p in pts])
         err = np.abs(sk - ref).max()
         print(f"\n{name}: numpy reference vs scikit-fuzzy control, max |diff| = {err:.2e}")
         assert err < 1e-4
@@ -216,13 +207,13 @@ def test_numpy_reference_matches_scikit_fuzzy_functional_api(bases):
     rb = bases["transposed"]
     u_in = np.linspace(-1, 1, 401)
     u_out = np.linspace(0, 1, 1001)
-    in_mf = [fuzz.trimf(u_in, [p - 0.5, p, p + 0.5]) for p in fz.INPUT_PEAKS]
-    out_mf = [fuzz.trimf(u_out, [p - 0.25, p, p + 0.25]) for p in fz.OUTPUT_PEAKS]
+    in_mf = [fuzz.trimf(u_in, [p - 0.5, p, p + 0.5]) for p in fr.INPUT_PEAKS]
+    out_mf = [fuzz.trimf(u_out, [p - 0.25, p, p + 0.25]) for p in fr.OUTPUT_PEAKS]
     for x, y in [(0.13, -0.71), (-0.4, 0.22), (0.9, 0.05), (-0.66, -0.66)]:
         mx = [fuzz.interp_membership(u_in, m, x) for m in in_mf]
         my = [fuzz.interp_membership(u_in, m, y) for m in in_mf]
-        ref = fz.reference_levels(rb, x, y)
-        for k, out in enumerate(fz.OUTPUTS):
+        ref = fr.reference_levels(rb, x, y)
+        for k, out in enumerate(fr.OUTPUTS):
             agg = np.zeros_like(u_out)
             for i in range(5):
                 for j in range(5):
@@ -235,14 +226,14 @@ def test_reference_is_even_in_both_inputs(bases):
     rng = np.random.default_rng(3)
     x, y = rng.uniform(-1, 1, (2, 400))
     for name, rb in bases.items():
-        a = fz.reference_levels(rb, x, y)
-        assert np.allclose(a, fz.reference_levels(rb, -x, y), atol=1e-12, rtol=0), name
-        assert np.allclose(a, fz.reference_levels(rb, x, -y), atol=1e-12, rtol=0), name
+        a = fr.reference_levels(rb, x, y)
+        assert np.allclose(a, fr.reference_levels(rb, -x, y), atol=1e-12, rtol=0), name
+        assert np.allclose(a, fr.reference_levels(rb, x, -y), atol=1e-12, rtol=0), name
 
 
 def test_reference_saturates_inputs(bases):
     rb = bases["prose"]
-    assert np.allclose(fz.reference_levels(rb, 3.0, -7.0), fz.reference_levels(rb, 1.0, -1.0))
+    assert np.allclose(fr.reference_levels(rb, 3.0, -7.0), fr.reference_levels(rb, 1.0, -1.0))
 
 
 # --- lookup surface ---------------------------------------------------------------------
@@ -252,7 +243,7 @@ def test_surface_matches_reference(bases):
     pts = rng.uniform(-1.05, 1.05, (4000, 2))
     worst = {}
     for name, rb in bases.items():
-        ref = fz.reference_levels(rb, pts[:, 0], pts[:, 1])
+        ref = fr.reference_levels(rb, pts[:, 0], pts[:, 1])
         for interp, bound in (("triangles", 0.004), ("bilinear", 0.008)):
             s = fz.lookup_surface(rb, fz.DEFAULT_GRID, interp)
             got = np.array([s.levels(float(x), float(y)) for x, y in pts])
@@ -264,7 +255,7 @@ def test_surface_matches_reference(bases):
         for i in (0, 7, s.n // 2, s.n - 1):
             for j in (0, 33, s.n - 1):
                 assert s.levels(g[i], g[j]) == pytest.approx(
-                    fz.reference_levels(rb, g[i], g[j]), abs=1e-12)
+                    fr.reference_levels(rb, g[i], g[j]), abs=1e-12)
     print("\nsurface vs reference, max |error| over 4000 random points:",
           {f"{n}/{i}": round(e, 5) for (n, i), e in worst.items()})
 
@@ -290,14 +281,14 @@ def test_surface_outputs_within_unit_interval(bases):
 
 
 def test_surface_cached_per_rule_base():
-    a = fz.lookup_surface(fz.load_rules("printed"))
-    b = fz.lookup_surface(fz.load_rules("printed"))
+    a = fz.lookup_surface(fr.load_rules("printed"))
+    b = fz.lookup_surface(fr.load_rules("printed"))
     assert a is b
-    assert fz.lookup_surface(fz.load_rules("prose")) is not a
+    assert fz.lookup_surface(fr.load_rules("prose")) is not a
 
 
 def test_surface_grid_must_suit_the_interpolation():
-    rb = fz.load_rules("prose")
+    rb = fr.load_rules("prose")
     with pytest.raises(ValueError, match="multiple of 8"):
         fz.LookupSurface(rb, 51)
     with pytest.raises(ValueError, match="must be odd"):
@@ -309,7 +300,7 @@ def test_surface_grid_must_suit_the_interpolation():
 def test_scheduler_uses_params_rule_base_and_ranges():
     p = Params()
     g = fz.GainScheduler(p)
-    assert g.rule_base.same_tables(fz.load_rules(p.fuzzy_rules))
+    assert g.rule_base.same_tables(fr.load_rules(p.fuzzy_rules))
     assert g.ey_range_m == p.fuzzy_ey_range_m
     assert g.epsi_range_rad == pytest.approx(math.radians(p.fuzzy_epsi_range_deg))
     g2 = fz.GainScheduler(p.replace(fuzzy_rules="prose"))
@@ -331,7 +322,7 @@ def test_gains_are_the_affine_map_of_levels():
             assert kk == pytest.approx((b - a) * kp + a, rel=1e-12, abs=1e-12)
             assert a <= kk <= b
         x, y = g.normalise(ey, epsi)
-        assert lv == pytest.approx(fz.reference_levels(g.rule_base, x, y), abs=0.004)
+        assert lv == pytest.approx(fr.reference_levels(g.rule_base, x, y), abs=0.004)
         assert k == pytest.approx(g.reference_gains(ey, epsi), abs=0.004 * 80)
 
 
@@ -366,6 +357,6 @@ def test_prose_surface_trends():
 
 def test_render_surfaces_writes_png(tmp_path):
     pytest.importorskip("matplotlib")
-    out = fz.render_surfaces("transposed", tmp_path / "surf.png", n=21, params=Params())
+    out = render_surfaces("transposed", tmp_path / "surf.png", n=21, params=Params())
     data = out.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
