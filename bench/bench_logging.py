@@ -1,10 +1,10 @@
-"""Benchmark: the cost of MCAP logging (issue 5).
+"""Benchmark: the cost of MCAP logging.
 
     python bench/bench_logging.py [--repeat N] [--scenario paper_circle]
 
 1. Messages per second written by McapLog (13-float records like /truth): JSON series,
    CDR series, write_pose (FrameTransform + PoseInFrame), against the mcap package's
-   Writer with the same JSON text (the writer McapLog used before).
+   Writer with the same JSON text.
 2. Slowdown of a closed-loop run with logging on against off (goal < 20%): wall time of
    sitl.runner.run, best of N interleaved repeats, FLCT and PID; logging as the runner does
    it (CDR series and the pose channels at 20 Hz), and with JSON series instead.
@@ -71,19 +71,8 @@ def msgs_per_s(d: Path, n: int) -> dict[str, float]:
                 w.flush()
                 next_flush = t + 1.0
         w.finish()
-        out["mcap.Writer json (previous)"] = n / (time.perf_counter() - t0)
+        out["mcap.Writer json"] = n / (time.perf_counter() - t0)
     return out
-
-
-def _with_pose(cls):
-    """McapLog whose /truth write also logs the pose (what the proposed runner edit does)."""
-    class PoseLog(cls):
-        def write(self, topic, t_s, values):
-            super().write(topic, t_s, values)
-            if topic == "/truth":
-                v = values if isinstance(values, (list, tuple)) else list(values)
-                self.write_pose(t_s, v[0], v[1], v[2])
-    return PoseLog
 
 
 def slowdown(name: str, repeat: int) -> list[tuple[str, str, float, float]]:

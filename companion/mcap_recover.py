@@ -113,29 +113,27 @@ def iter_records(path: str | Path):
         yield None, "no footer"
 
 
-def read_log(path: str | Path) -> LogData:
-    """Everything readable in a log, cut short or not."""
-    out = LogData(str(path))
-    if Path(path).stat().st_size == 0:
-        out.truncated, out.error = True, "empty file"
-        return out
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    decoders: dict[int, Any] = {}
-    rows: dict[str, dict[str, list]] = {}
-    raw_events: list[tuple[int, dict]] = []
-    last_ns = None
-    saw_footer = False
-    for rec, err in iter_records(path):
-        if err is not None:
-            out.truncated, out.error = True, err
-            break
+class _Scan:
+    """What ``read_log`` gathers from the records of a log, in the order they come."""
+
+    def __init__(self, out: LogData) -> None:
+        self.out = out
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, Channel] = {}
+        self.decoders: dict[int, Any] = {}
+        self.rows: dict[str, dict[str, list]] = {}
+        self.raw_events: list[tuple[int, dict]] = []
+        self.last_ns = None
+        self.saw_footer = False
+
+    def record(self, rec) -> None:
+        out = self.out
         if isinstance(rec, Header):
             out.library = rec.library
         elif isinstance(rec, Schema):
-            schemas[rec.id] = rec
+            self.schemas[rec.id] = rec
         elif isinstance(rec, Channel):
-            channels[rec.id] = rec
+            self.channels[rec.id] = rec
         elif isinstance(rec, Metadata):
             out.metadata[rec.name] = dict(rec.metadata)
             if rec.name == "clock":
@@ -143,71 +141,103 @@ def read_log(path: str | Path) -> LogData:
         elif isinstance(rec, Attachment):
             out.attachments[rec.name] = rec.data
         elif isinstance(rec, Footer):
-            saw_footer = True
+            self.saw_footer = True
         elif isinstance(rec, Message):
-            ch = channels.get(rec.channel_id)
-            if ch is None:
-                continue
-            out.messages += 1
-            last_ns = rec.log_time if last_ns is None else max(last_ns, rec.log_time)
-            dec = decoders.get(ch.id)
-            if dec is None:
-                sc = schemas.get(ch.schema_id)
-                name = sc.name if sc else ""
-                out.schemas[ch.topic] = (name, sc.encoding if sc else "", ch.message_encoding)
-                if ch.message_encoding == "cdr" and sc and sc.encoding == "ros2msg":
-                    dec = ("cdr", _ros2_float_struct(sc.data.decode()))
-                elif ch.message_encoding == "json":
-                    dec = ("log" if name == "foxglove.Log" else "json", name)
-                else:
-                    dec = ("skip", None)
-                decoders[ch.id] = dec
-            kind, info = dec
-            if kind == "log":
-                raw_events.append((rec.log_time, json.loads(rec.data)))
-                continue
-            if kind == "json":
-                d = _flatten(json.loads(rec.data))
-            elif kind == "cdr" and info is not None:
-                d = dict(zip(info[1], info[0].unpack_from(rec.data)))
+            self.message(rec)
+
+    def decoder(self, ch: Channel) -> tuple[str, Any]:
+        """(kind, info) for a channel's messages: ("cdr", (struct, names) or None),
+        ("log", name), ("json", name) or ("skip", None)."""
+        dec = self.decoders.get(ch.id)
+        if dec is None:
+            sc = self.schemas.get(ch.schema_id)
+            name = sc.name if sc else ""
+            self.out.schemas[ch.topic] = (name, sc.encoding if sc else "", ch.message_encoding)
+            if ch.message_encoding == "cdr" and sc and sc.encoding == "ros2msg":
+                dec = ("cdr", _ros2_float_struct(sc.data.decode()))
+            elif ch.message_encoding == "json":
+                dec = ("log" if name == "foxglove.Log" else "json", name)
             else:
-                continue
-            d["_log_time"] = rec.log_time
-            acc = rows.setdefault(ch.topic, {})
-            n = len(next(iter(acc.values()))) if acc else 0
-            for k, v in d.items():
-                col = acc.get(k)
-                if col is None:
-                    col = acc[k] = [math.nan] * n
-                col.append(math.nan if v is None else v)
-            for k, col in acc.items():  # a field missing from this record
-                if len(col) == n:
-                    col.append(math.nan)
-    if not saw_footer and not out.truncated:
+                dec = ("skip", None)
+            self.decoders[ch.id] = dec
+        return dec
+
+    def message(self, rec: Message) -> None:
+        ch = self.channels.get(rec.channel_id)
+        if ch is None:
+            return
+        self.out.messages += 1
+        self.last_ns = rec.log_time if self.last_ns is None else max(self.last_ns, rec.log_time)
+        kind, info = self.decoder(ch)
+        if kind == "log":
+            self.raw_events.append((rec.log_time, json.loads(rec.data)))
+            return
+        if kind == "json":
+            d = _flatten(json.loads(rec.data))
+        elif kind == "cdr" and info is not None:
+            d = dict(zip(info[1], info[0].unpack_from(rec.data)))
+        else:
+            return
+        d["_log_time"] = rec.log_time
+        acc = self.rows.setdefault(ch.topic, {})
+        n = len(next(iter(acc.values()))) if acc else 0
+        for k, v in d.items():
+            col = acc.get(k)
+            if col is None:
+                col = acc[k] = [math.nan] * n
+            col.append(math.nan if v is None else v)
+        for k, col in acc.items():  # a field missing from this record
+            if len(col) == n:
+                col.append(math.nan)
+
+    def finish(self) -> None:
+        """The series as arrays, the events in time order, the last message's time."""
+        out = self.out
+        epoch = out.epoch_ns
+        for topic, acc in self.rows.items():
+            out.series[topic] = _columns(acc, epoch, out.schemas.get(topic, ("",))[0])
+        for ns, rec in sorted(self.raw_events, key=lambda e: e[0]):
+            out.events.append(Event((ns - epoch) / 1e9, LEVEL_NAME.get(int(rec.get("level", 0)), "unknown"),
+                                    str(rec.get("name", "")), str(rec.get("message", ""))))
+        if self.last_ns is not None:
+            out.last_t_s = (self.last_ns - epoch) / 1e9
+
+
+def _columns(acc: dict[str, list], epoch: int, schema_name: str) -> dict[str, np.ndarray]:
+    """A topic's columns as arrays, with ``t_s`` (from the log time when the records have
+    none) and, for the Foxglove pose schemas, ``x_m``, ``y_m`` and ``psi_rad``."""
+    cols = {}
+    for k, v in acc.items():
+        try:
+            cols[k] = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            cols[k] = np.asarray(v, dtype=object)
+    if "t_s" not in cols:
+        cols["t_s"] = (cols["_log_time"] - epoch) / 1e9
+    if schema_name in ("foxglove.FrameTransform", "foxglove.PoseInFrame"):
+        pre = "translation." if schema_name == "foxglove.FrameTransform" else "pose.position."
+        qpre = "rotation." if schema_name == "foxglove.FrameTransform" else "pose.orientation."
+        cols["x_m"], cols["y_m"] = cols[pre + "x"], cols[pre + "y"]
+        qx, qy, qz, qw = (cols[qpre + c] for c in "xyzw")
+        cols["psi_rad"] = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    return cols
+
+
+def read_log(path: str | Path) -> LogData:
+    """Everything readable in a log, cut short or not."""
+    out = LogData(str(path))
+    if Path(path).stat().st_size == 0:
+        out.truncated, out.error = True, "empty file"
+        return out
+    scan = _Scan(out)
+    for rec, err in iter_records(path):
+        if err is not None:
+            out.truncated, out.error = True, err
+            break
+        scan.record(rec)
+    if not scan.saw_footer and not out.truncated:
         out.truncated, out.error = True, "no footer"
-    epoch = out.epoch_ns
-    for topic, acc in rows.items():
-        cols = {}
-        for k, v in acc.items():
-            try:
-                cols[k] = np.asarray(v, dtype=float)
-            except (TypeError, ValueError):
-                cols[k] = np.asarray(v, dtype=object)
-        if "t_s" not in cols:
-            cols["t_s"] = (cols["_log_time"] - epoch) / 1e9
-        name = out.schemas.get(topic, ("",))[0]
-        if name in ("foxglove.FrameTransform", "foxglove.PoseInFrame"):
-            pre = "translation." if name == "foxglove.FrameTransform" else "pose.position."
-            qpre = "rotation." if name == "foxglove.FrameTransform" else "pose.orientation."
-            cols["x_m"], cols["y_m"] = cols[pre + "x"], cols[pre + "y"]
-            qx, qy, qz, qw = (cols[qpre + c] for c in "xyzw")
-            cols["psi_rad"] = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-        out.series[topic] = cols
-    for ns, rec in sorted(raw_events, key=lambda e: e[0]):
-        out.events.append(Event((ns - epoch) / 1e9, LEVEL_NAME.get(int(rec.get("level", 0)), "unknown"),
-                                str(rec.get("name", "")), str(rec.get("message", ""))))
-    if last_ns is not None:
-        out.last_t_s = (last_ns - epoch) / 1e9
+    scan.finish()
     return out
 
 

@@ -2,8 +2,9 @@
 logs aboard the robot and never imports sitl).
 
 What a log holds:
-- numeric series (``channel`` / ``write``): JSON messages with a registered JSON schema
-  (PlotJuggler refuses schema-less channels), one flat record per sample with ``t_s``;
+- numeric series (``channel`` / ``write``): JSON or CDR messages with a registered schema
+  (PlotJuggler refuses schema-less channels), one flat record per sample with ``t_s``
+  (companion/mcap_schemas.py);
 - events on ``/events`` as ``foxglove.Log``;
 - the robot on the wall (``write_pose``): ``foxglove.FrameTransform`` on ``/tf`` (parent
   ``wall``, child ``base_link``) and ``foxglove.PoseInFrame`` on ``/pose``, so Foxglove's 3D
@@ -14,20 +15,22 @@ What a log holds:
 log_time (and publish_time) is the run's clock (sim time in SITL) added to a fixed epoch
 stored in the ``clock`` metadata, so Foxglove plays a SITL run in simulated time.
 
-Crash survival (field-notes.md section 2): schema, channel, metadata and attachment records
+Crash survival (docs/clients.md section 2): schema, channel, metadata and attachment records
 go to the file at once, outside chunks; messages are gathered in a chunk that is closed,
 compressed and handed to the OS every ``flush_period_s`` of log time (0.5 s), at a sample
 boundary. A process killed with SIGKILL therefore loses at most the chunk in progress: under
 0.5 s of log time (measured by tests/test_mcap_crash.py). ``fsync_period_s`` (off in SITL;
 a few seconds aboard) also fsyncs, for power loss. SIGTERM: :func:`install_sigterm_handler`
-(installed by default when the log is opened in the main thread and SIGTERM has its default
-action) finishes every open log and then lets the signal terminate the process as before.
+(companion/mcap_sigterm.py; installed by default when the log is opened in the main thread
+and SIGTERM has its default action) finishes every open log and then lets the signal
+terminate the process.
 
 The writer is this module's own, not ``mcap.writer.Writer``: that one builds a dataclass and
 makes a dozen small writes per message (about 4 us); here a message is one ``struct.pack``
-and a list append, and the indexes are arrays. The records around the messages (header,
-schemas, chunk index, statistics, footer...) are written with the mcap package's record
-classes, so the file is what the mcap readers expect (tests decode it with them).
+and a list append, and the indexes are arrays (companion/mcap_records.py). The records around
+the messages (header, schemas, chunk index, statistics, footer...) are written with the mcap
+package's record classes, so the file is what the mcap readers expect (tests decode it with
+them).
 """
 
 from __future__ import annotations
@@ -35,13 +38,7 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 import signal
-import struct
-import sys
-import threading
-import weakref
-import zlib
 from array import array
 from collections import defaultdict
 from functools import lru_cache
@@ -51,62 +48,18 @@ from typing import Any, Iterable
 import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
-from mcap.records import (Attachment, AttachmentIndex, Channel, ChunkIndex, DataEnd, Footer, Header,
-                          Metadata, MetadataIndex, Schema, Statistics, SummaryOffset)
+from mcap.records import (Attachment, AttachmentIndex, Channel, ChunkIndex, DataEnd, Header, Metadata,
+                          MetadataIndex, Schema, Statistics)
+
+from companion.mcap_records import MCAP_MAGIC, MSG_HDR, MSG_OVERHEAD, chunk_with_indexes, summary_and_footer
+# LOG_LEVEL and yaw_quaternion: importable from here as well
+from companion.mcap_schemas import (FOXGLOVE_FRAME_TRANSFORM_SCHEMA, FOXGLOVE_LOG_SCHEMA,  # noqa: F401
+                                    FOXGLOVE_POSE_IN_FRAME_SCHEMA, LOG_LEVEL, cdr_series, json_series,
+                                    log_record, yaw_quaternion)
+from companion.mcap_sigterm import OPEN_LOGS, die, install_sigterm_handler
 
 # 2026-01-01T00:00:00Z: SITL log times are this epoch plus sim time.
 SIM_EPOCH_NS = 1_767_225_600 * 1_000_000_000
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-
-_TIME = {"type": "object", "title": "time",
-         "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0}}}
-_VEC3 = {"type": "object", "title": "foxglove.Vector3",
-         "properties": {k: {"type": "number"} for k in ("x", "y", "z")}}
-_QUAT = {"type": "object", "title": "foxglove.Quaternion",
-         "properties": {k: {"type": "number"} for k in ("x", "y", "z", "w")}}
-
-FOXGLOVE_LOG_SCHEMA = {
-    "title": "foxglove.Log", "type": "object",
-    "properties": {
-        "timestamp": _TIME,
-        "level": {"type": "integer", "description": "1 debug, 2 info, 3 warning, 4 error, 5 fatal"},
-        "message": {"type": "string"}, "name": {"type": "string"},
-        "file": {"type": "string"}, "line": {"type": "integer"},
-    },
-}
-FOXGLOVE_FRAME_TRANSFORM_SCHEMA = {
-    "title": "foxglove.FrameTransform", "type": "object",
-    "description": "A transform between two reference frames in 3D space",
-    "properties": {
-        "timestamp": _TIME,
-        "parent_frame_id": {"type": "string"}, "child_frame_id": {"type": "string"},
-        "translation": _VEC3, "rotation": _QUAT,
-    },
-}
-FOXGLOVE_POSE_IN_FRAME_SCHEMA = {
-    "title": "foxglove.PoseInFrame", "type": "object",
-    "description": "A timestamped pose for an object or reference frame in 3D space",
-    "properties": {
-        "timestamp": _TIME, "frame_id": {"type": "string"},
-        "pose": {"type": "object", "title": "foxglove.Pose",
-                 "properties": {"position": _VEC3, "orientation": _QUAT}},
-    },
-}
-LOG_LEVEL = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
-
-# Message record: opcode, record length, channel id, sequence, log_time, publish_time.
-_MSG_HDR = struct.Struct("<BQHIQQ")
-_MSG_OVERHEAD = _MSG_HDR.size  # 31 bytes
-# Chunk record up to its compression string's length; message index record up to its entries.
-_CHUNK_HDR = struct.Struct("<BQQQQII")
-_MI_HDR = struct.Struct("<BQHI")
-_LITTLE = sys.byteorder == "little"
-_CDR_LE = b"\x00\x01\x00\x00"  # CDR encapsulation header: plain CDR, little-endian
-
-
-def _number_schema(title: str, fields: Iterable[str]) -> dict:
-    return {"title": title, "type": "object",
-            "properties": {"t_s": {"type": "number"}, **{f: {"type": ["number", "null"]} for f in fields}}}
 
 
 @lru_cache(maxsize=1)
@@ -139,49 +92,6 @@ def project_version() -> dict[str, str]:
     except OSError:
         pass
     return out
-
-
-def yaw_quaternion(psi: float) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation by psi about the wall normal (z)."""
-    return 0.0, 0.0, math.sin(0.5 * psi), math.cos(0.5 * psi)
-
-
-# ---------------------------------------------------------------------------------------
-# SIGTERM: finish every open log, then die of the signal as before.
-# ---------------------------------------------------------------------------------------
-_OPEN_LOGS: "weakref.WeakSet[McapLog]" = weakref.WeakSet()
-_handler_installed = False
-
-
-def _on_sigterm(signum, frame) -> None:
-    for log in list(_OPEN_LOGS):
-        if log._busy:  # interrupted inside a write: that write finishes the log
-            log._term_pending = True
-        else:
-            log.close()
-    if not any(log._term_pending for log in list(_OPEN_LOGS)):
-        _die(signum)
-
-
-def _die(signum: int) -> None:
-    signal.signal(signum, signal.SIG_DFL)
-    os.kill(os.getpid(), signum)
-
-
-def install_sigterm_handler() -> bool:
-    """Finish open logs on SIGTERM (Python's default action leaves an unfinished file). Only
-    in the main thread, and only over the default action: an application with its own handler
-    should call ``McapLog.close`` from it. Returns whether the handler is in place."""
-    global _handler_installed
-    if _handler_installed:
-        return True
-    if threading.current_thread() is not threading.main_thread():
-        return False
-    if signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
-        return False
-    signal.signal(signal.SIGTERM, _on_sigterm)
-    _handler_installed = True
-    return True
 
 
 class McapLog:
@@ -239,7 +149,7 @@ class McapLog:
         self.metadata("clock", {"epoch_ns": epoch_ns, "time_base": "sim"})
         self.metadata("version", version)
         self._f.flush()
-        _OPEN_LOGS.add(self)
+        OPEN_LOGS.add(self)
         if sigterm:
             install_sigterm_handler()
 
@@ -288,33 +198,11 @@ class McapLog:
         fields = tuple(fields)
         encoding = encoding or self.encoding
         if encoding == "json":
-            name = title or "wallclimb" + topic.replace("/", ".")
-            cid = self._register(topic, _number_schema(name, fields), name)
-            # %.17g round-trips every double exactly and costs 40% less than %r.
-            tmpl = "{" + ",".join(f'"{f}":%.17g' for f in ("t_s",) + fields) + "}"
-            all_fields = ("t_s",) + fields
-
-            def enc(vals, tmpl=tmpl, all_fields=all_fields):
-                try:
-                    if math.isfinite(sum(vals)):
-                        return (tmpl % vals).encode()
-                except TypeError:  # a None among them
-                    pass
-                return ("{" + ",".join(
-                    f'"{n}":' + ("null" if v is None or not math.isfinite(v) else "%.17g" % v)
-                    for n, v in zip(all_fields, vals)) + "}").encode()
+            name, schema, enc = json_series(topic, fields, title)
+            cid = self._register(topic, schema, name)
         elif encoding == "cdr":
-            name = title or "wallclimb_msgs/msg/" + "".join(
-                w.capitalize() for w in re.split(r"[/_.]", topic) if w)
-            text = "".join(f"float64 {f}\n" for f in ("t_s",) + fields)
+            name, text, enc = cdr_series(topic, fields, title)
             cid = self._register(topic, text, name, schema_encoding="ros2msg", message_encoding="cdr")
-            pack = struct.Struct("<4s%dd" % (len(fields) + 1)).pack
-
-            def enc(vals, pack=pack):
-                try:
-                    return pack(_CDR_LE, *vals)
-                except (struct.error, TypeError):
-                    return pack(_CDR_LE, *(math.nan if v is None else float(v) for v in vals))
         else:
             raise ValueError(f"unknown encoding {encoding!r} (json or cdr)")
         self._channels[topic] = (cid, enc)
@@ -336,9 +224,7 @@ class McapLog:
         self._add(self._json_topics[topic], t_s, json.dumps(record).encode())
 
     def event(self, t_s: float, message: str, level: str = "info", name: str = "wallclimb") -> None:
-        ns = self._t_ns(t_s)
-        rec = {"timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000},
-               "level": LOG_LEVEL[level], "message": message, "name": name, "file": "", "line": 0}
+        rec = log_record(self._t_ns(t_s), message, level, name)
         self._add(self._log_ch, t_s, json.dumps(rec).encode())
 
     # -- the robot on the wall -----------------------------------------------------------
@@ -393,9 +279,9 @@ class McapLog:
         ns = self.epoch_ns + round(t_s * 1e9)
         self._seq += 1
         n = len(data)
-        self._parts.append(_MSG_HDR.pack(5, 22 + n, cid, self._seq, ns, ns) + data)
+        self._parts.append(MSG_HDR.pack(5, 22 + n, cid, self._seq, ns, ns) + data)
         self._index[cid].extend((ns, self._off))
-        self._off += _MSG_OVERHEAD + n
+        self._off += MSG_OVERHEAD + n
         self._counts[cid] += 1
         self.messages_written += 1
         self._busy = False
@@ -403,40 +289,20 @@ class McapLog:
             self._finish_chunk()
         if self._term_pending:
             self.close()
-            _die(signal.SIGTERM)
+            die(signal.SIGTERM)
 
     def _finish_chunk(self) -> None:
         if not self._parts:
             return
         raw = b"".join(self._parts)
-        comp = self._zstd.compress(raw)
-        t0 = min(min(a[0::2]) for a in self._index.values())
-        t1 = max(max(a[0::2]) for a in self._index.values())
+        records, chunk_index = chunk_with_indexes(raw, self._zstd.compress(raw), self._index, self._pos)
+        t0, t1 = chunk_index.message_start_time, chunk_index.message_end_time
         if self._msg_start is None or t0 < self._msg_start:
             self._msg_start = t0
         if t1 > self._msg_end:
             self._msg_end = t1
-        # Chunk record: start, end, uncompressed size and CRC, compression, records.
-        chunk = b"".join((_CHUNK_HDR.pack(Opcode.CHUNK, 8 + 8 + 8 + 4 + 8 + 8 + len(comp), t0, t1, len(raw),
-                                          zlib.crc32(raw), 4), b"zstd", struct.pack("<Q", len(comp)), comp))
-        chunk_off = self._pos
-        pieces = [chunk]
-        off = chunk_off + len(chunk)
-        mi_start = off
-        offsets = {}
-        for cid, idx in self._index.items():
-            if not _LITTLE:
-                idx.byteswap()
-            body = idx.tobytes()
-            rec = _MI_HDR.pack(Opcode.MESSAGE_INDEX, 6 + len(body), cid, len(body)) + body
-            offsets[cid] = off
-            off += len(rec)
-            pieces.append(rec)
-        self._raw(b"".join(pieces))
-        self._chunk_indexes.append(ChunkIndex(
-            message_start_time=t0, message_end_time=t1, chunk_start_offset=chunk_off,
-            chunk_length=len(chunk), message_index_offsets=offsets, message_index_length=off - mi_start,
-            compression="zstd", compressed_size=len(comp), uncompressed_size=len(raw)))
+        self._raw(records)
+        self._chunk_indexes.append(chunk_index)
         self._chunk_count += 1
         self.bytes_raw += len(raw)
         self._new_chunk()
@@ -475,44 +341,21 @@ class McapLog:
         if self._closed:
             return
         self._closed = True
-        _OPEN_LOGS.discard(self)
+        OPEN_LOGS.discard(self)
         self._finish_chunk()
         DataEnd(0).write(self._rb)
         self._emit()
-        summary_start = self._pos
-        sb = RecordBuilder()
-        offsets: list[SummaryOffset] = []
-
-        def group(opcode, records):
-            start = sb.count
-            for r in records:
-                r.write(sb)
-            if sb.count > start:
-                offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
-                                             group_length=sb.count - start))
-
         stats = Statistics(
             message_count=self.messages_written, schema_count=len(self._schemas),
             channel_count=len(self._chans), attachment_count=len(self._attachment_indexes),
             metadata_count=len(self._metadata_indexes), chunk_count=self._chunk_count,
             message_start_time=self._msg_start or 0, message_end_time=self._msg_end,
             channel_message_counts=dict(self._counts))
-        group(Opcode.SCHEMA, self._schemas.values())
-        group(Opcode.CHANNEL, self._chans.values())
-        group(Opcode.STATISTICS, [stats])
-        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
-        group(Opcode.ATTACHMENT_INDEX, self._attachment_indexes)
-        group(Opcode.METADATA_INDEX, self._metadata_indexes)
-        summary_offset_start = summary_start + sb.count
-        for o in offsets:
-            o.write(sb)
-        summary = sb.end()
-        crc = zlib.crc32(summary)
-        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, summary_offset_start), crc)
-        self._raw(summary)
-        Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
-               summary_crc=crc).write(self._rb)
-        self._emit()
+        self._raw(summary_and_footer(self._pos, (
+            (Opcode.SCHEMA, self._schemas.values()), (Opcode.CHANNEL, self._chans.values()),
+            (Opcode.STATISTICS, [stats]), (Opcode.CHUNK_INDEX, self._chunk_indexes),
+            (Opcode.ATTACHMENT_INDEX, self._attachment_indexes),
+            (Opcode.METADATA_INDEX, self._metadata_indexes))))
         self._raw(MCAP_MAGIC)
         self._f.flush()
         if self.fsync_period_s > 0:

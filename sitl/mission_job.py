@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import signal
 import socket
@@ -51,20 +50,16 @@ PLANS = ROOT / "mission" / "plans"
 
 
 def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 def find_plan(name: str) -> Path:
     p = Path(name)
-    if p.suffix == ".plan" and p.exists():
-        return p
-    cand = PLANS / f"{p.stem}.plan"
-    if cand.exists():
-        return cand
+    for cand in (p, PLANS / f"{p.stem}.plan"):  # the file itself, else the shipped plan of that name
+        if cand.suffix == ".plan" and cand.exists():
+            return cand
     names = ", ".join(sorted(q.stem for q in PLANS.glob("*.plan")))
     raise SystemExit(f"mission_job: no plan {name!r} (shipped: {names})")
 
@@ -127,6 +122,13 @@ class Gcs:
         raise RuntimeError("mission upload timed out")
 
 
+TRACKING_KEYS = ("settling_time_s", "lateral_rms_m", "lateral_max_m", "heading_rms_deg")
+
+
+def _rounded(m: dict, keys) -> dict:
+    return {k: (round(m[k], 4) if isinstance(m.get(k), float) else m.get(k)) for k in keys}
+
+
 def _tracking(comp_log: Path) -> dict:
     """The mission's tracking metrics from the companion's log (its estimate against the
     reference, /errors while driving), with the runner's definitions (sitl.metrics)."""
@@ -139,9 +141,7 @@ def _tracking(comp_log: Path) -> dict:
         if not e or len(e["t_s"]) < 2:
             return {}
         m = tracking_metrics(e["t_s"], e["ey_m"], e["epsi_rad"])
-        keep = ("settling_time_s", "lateral_rms_m", "lateral_max_m", "heading_rms_deg")
-        return {"tracking_estimate_vs_reference": {k: (round(m[k], 4) if isinstance(m.get(k), float) else m.get(k))
-                                                    for k in keep}}
+        return {"tracking_estimate_vs_reference": _rounded(m, TRACKING_KEYS)}
     except Exception as ex:  # a log this job cannot read is reported, not fatal
         return {"tracking_estimate_vs_reference": f"unreadable: {ex}"}
 
@@ -176,10 +176,8 @@ def _tracking_truth(sitl_log: Path, comp_log: Path) -> dict:
             eys.append(ey)
             epsis.append(epsi)
         m = tracking_metrics(t, np.array(eys), np.array(epsis))
-        keys = ("settling_time_s", "lateral_rms_m", "lateral_max_m", "heading_rms_deg", "lateral_rms_tail_m",
-                "heading_rms_tail_deg")
-        return {"tracking_truth_vs_reference": {k: (round(m[k], 4) if isinstance(m.get(k), float) else m.get(k))
-                                                for k in keys}}
+        return {"tracking_truth_vs_reference": _rounded(m, TRACKING_KEYS + ("lateral_rms_tail_m",
+                                                                            "heading_rms_tail_deg"))}
     except Exception as ex:  # a log this job cannot read is reported, not fatal
         return {"tracking_truth_vs_reference": f"unreadable: {ex}"}
 
@@ -202,7 +200,7 @@ def _stop(proc: subprocess.Popen | None, sig=signal.SIGTERM, wait_s: float = 10.
     return proc.returncode
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--plan", default="paper_straight", help="a shipped plan (mission/plans) or a .plan file")
     ap.add_argument("--seed", type=int, default=1)
@@ -210,8 +208,87 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--log", help="MCAP log path (default runs/mission-PLAN-seedN.mcap)")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE")
     ap.add_argument("--timeout", type=float, default=150.0, help="wall-time bound of the whole job (s)")
-    a = ap.parse_args(argv)
+    return ap
 
+
+def _start_sitl(log: Path, sets: list[str], speed: str) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "sitl.sitl_process", "--port", "0", "--speedup", speed,
+           "--log", str(log), "--timeout", "5", "--connect-timeout", "60"]
+    for s in sets:
+        cmd += ["--set", s]
+    return subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+
+
+def _listening_port(sitl: subprocess.Popen, deadline: float) -> int:
+    """The simulator's port: its first line says where it listens."""
+    while time.monotonic() < deadline:  # bounded by the job's deadline
+        line = sitl.stderr.readline()
+        if not line:
+            break
+        if "listening on" in line:
+            return int(line.rsplit(":", 1)[1])
+    raise RuntimeError("the simulator did not start")
+
+
+def _start_companion(sitl_port: int, gcs_port: int, speed: int, param_file: Path, comp_log: Path,
+                     sets: list[str]) -> subprocess.Popen:
+    env = dict(os.environ, WALLCLIMB_SITL=f"127.0.0.1:{sitl_port}")
+    cmd = [sys.executable, "-m", "companion.cli", "--hardware", "companion.hw_hil:make_hardware",
+           "--link", f"udpin:127.0.0.1:{gcs_port}", "--speedup", str(speed), "--param-file", str(param_file)]
+    if "--log" in _companion_options():
+        cmd += ["--log", str(comp_log)]
+    for s in sets:
+        cmd += ["--set", s]
+    return subprocess.Popen(cmd, env=env, cwd=ROOT)
+
+
+def _fly(gcs: Gcs, plan, deadline: float):
+    """Upload the plan, arm, start the mission and follow it to its end: (completed, wall
+    time from the start, the last LOCAL_POSITION_NED or None)."""
+    from mission import plan as mp
+    hb = gcs.wait("HEARTBEAT", max(0.1, min(60.0, deadline - time.monotonic())),
+                  cond=lambda m: m.get_srcComponent() == 1 and m.type != ml.MAV_TYPE_GCS)
+    if hb is None:
+        raise RuntimeError("no vehicle heartbeat")
+    ardupilot = hb.autopilot == ml.MAV_AUTOPILOT_ARDUPILOTMEGA
+    items = mp.vehicle_items(plan, home_item=ardupilot)
+    gcs.upload(items)
+    print(f"mission_job: uploaded {len(items)} items", flush=True)
+    ack = gcs.command(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    if ack is None or ack.result != ml.MAV_RESULT_ACCEPTED:
+        raise RuntimeError(f"arming refused: {ack}")
+    ack = gcs.command(ml.MAV_CMD_MISSION_START, 0, 0)
+    if ack is None or ack.result != ml.MAV_RESULT_ACCEPTED:
+        raise RuntimeError(f"mission start refused: {ack}")
+    t_start = time.monotonic()
+    print("mission_job: armed, mission started", flush=True)
+    done = gcs.wait("STATUSTEXT", max(0.1, deadline - time.monotonic()),
+                    cond=lambda m: "mission complete" in m.text or "failsafe" in m.text)
+    completed = done is not None and "mission complete" in done.text
+    wall = time.monotonic() - t_start
+    return completed, wall, gcs.wait("LOCAL_POSITION_NED", 2.0)
+
+
+def _shutdown(comp: subprocess.Popen | None, sitl: subprocess.Popen | None) -> tuple[int | None, int | None]:
+    """Stop the companion, then the simulator (after its own end, if it comes); print the
+    simulator's run-end line. Returns their exit statuses."""
+    rc_c = _stop(comp)
+    if sitl is not None:
+        try:  # told by the companion (or by its silence), SITL closes its log and exits itself
+            sitl.wait(3.0)
+        except subprocess.TimeoutExpired:
+            pass
+    rc_s = _stop(sitl)
+    if sitl is not None and sitl.stderr:
+        tail = sitl.stderr.read()
+        for line in tail.splitlines():
+            if "run end" in line:
+                print(line, flush=True)
+    return rc_c, rc_s
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = build_parser().parse_args(argv)
     from mission import plan as mp
     plan_path = find_plan(a.plan)
     plan = mp.load(plan_path)
@@ -220,81 +297,26 @@ def main(argv: list[str] | None = None) -> int:
     comp_log = log.with_name(log.stem + "-companion.mcap")
     sets = [*a.sets, f"seed={a.seed}"]
     maxspeed = str(a.speedup).lower() in ("0", "max")
-    sitl_speed = "max" if maxspeed else str(a.speedup)
     comp_speed = 50 if maxspeed else max(1, int(float(a.speedup)))  # ticks per 10 ms period
     t_job = time.monotonic()
     deadline = t_job + a.timeout
-    sitl = comp = None
-    gcs = None
+    sitl = comp = gcs = None
     tmp = tempfile.TemporaryDirectory(prefix="wallclimb-job-")
     try:
-        cmd = [sys.executable, "-m", "sitl.sitl_process", "--port", "0", "--speedup", sitl_speed,
-               "--log", str(log), "--timeout", "5", "--connect-timeout", "60"]
-        for s in sets:
-            cmd += ["--set", s]
-        sitl = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, cwd=ROOT)
-        sitl_port = None
-        while time.monotonic() < deadline:  # bounded: its first line says where it listens
-            line = sitl.stderr.readline()
-            if not line:
-                break
-            if "listening on" in line:
-                sitl_port = int(line.rsplit(":", 1)[1])
-                break
-        if sitl_port is None:
-            raise RuntimeError("the simulator did not start")
+        sitl = _start_sitl(log, sets, "max" if maxspeed else str(a.speedup))
+        sitl_port = _listening_port(sitl, deadline)
         gcs_port = free_udp_port()
-        env = dict(os.environ, WALLCLIMB_SITL=f"127.0.0.1:{sitl_port}")
-        cmd = [sys.executable, "-m", "companion.cli", "--hardware", "companion.hw_hil:make_hardware",
-               "--link", f"udpin:127.0.0.1:{gcs_port}", "--speedup", str(comp_speed),
-               "--param-file", str(Path(tmp.name) / "params.json")]
-        if "--log" in _companion_options():
-            cmd += ["--log", str(comp_log)]
-        for s in sets:
-            cmd += ["--set", s]
-        comp = subprocess.Popen(cmd, env=env, cwd=ROOT)
+        comp = _start_companion(sitl_port, gcs_port, comp_speed, Path(tmp.name) / "params.json", comp_log, sets)
         print(f"mission_job: sitl on 127.0.0.1:{sitl_port} (pid {sitl.pid}), companion on 127.0.0.1:{gcs_port} "
               f"(pid {comp.pid}); plan {plan_path.name}", flush=True)
-
         gcs = Gcs(gcs_port)
-        hb = gcs.wait("HEARTBEAT", max(0.1, min(60.0, deadline - time.monotonic())),
-                      cond=lambda m: m.get_srcComponent() == 1 and m.type != ml.MAV_TYPE_GCS)
-        if hb is None:
-            raise RuntimeError("no vehicle heartbeat")
-        ardupilot = hb.autopilot == ml.MAV_AUTOPILOT_ARDUPILOTMEGA
-        items = mp.vehicle_items(plan, home_item=ardupilot)
-        gcs.upload(items)
-        print(f"mission_job: uploaded {len(items)} items", flush=True)
-        ack = gcs.command(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-        if ack is None or ack.result != ml.MAV_RESULT_ACCEPTED:
-            raise RuntimeError(f"arming refused: {ack}")
-        ack = gcs.command(ml.MAV_CMD_MISSION_START, 0, 0)
-        if ack is None or ack.result != ml.MAV_RESULT_ACCEPTED:
-            raise RuntimeError(f"mission start refused: {ack}")
-        t_start = time.monotonic()
-        print("mission_job: armed, mission started", flush=True)
-        done = gcs.wait("STATUSTEXT", max(0.1, deadline - time.monotonic()),
-                        cond=lambda m: "mission complete" in m.text or "failsafe" in m.text)
-        completed = done is not None and "mission complete" in done.text
-        wall = time.monotonic() - t_start
-        pos = gcs.wait("LOCAL_POSITION_NED", 2.0)
+        completed, wall, pos = _fly(gcs, plan, deadline)
         ok = completed
     except (RuntimeError, OSError) as e:
         print(f"mission_job: {e}", file=sys.stderr)
         ok, completed, wall, pos = False, False, 0.0, None
     finally:
-        rc_c = _stop(comp)
-        if sitl is not None:
-            try:  # told by the companion (or by its silence), SITL closes its log and exits itself
-                sitl.wait(3.0)
-            except subprocess.TimeoutExpired:
-                pass
-        rc_s = _stop(sitl)
-        if sitl is not None and sitl.stderr:
-            tail = sitl.stderr.read()
-            for line in tail.splitlines():
-                if "run end" in line:
-                    print(line, flush=True)
+        rc_c, rc_s = _shutdown(comp, sitl)
         if gcs is not None:
             gcs.conn.close()
         tmp.cleanup()

@@ -190,7 +190,25 @@ class SitlServer:
         return msgs
 
     def serve(self) -> int:
-        p = self.p
+        rc = self._wait_for_companion()
+        if rc is not None:
+            return rc
+        log = self._open_log()
+        self.say(f"companion at {self.peer[0]}:{self.peer[1]}; lockstep at "
+                 f"{'max speed' if not self.speedup else f'{self.speedup:g}x real time'}")
+        wall0 = time.monotonic()
+        reason = "stopped"
+        try:
+            reason = self._lockstep(log, wall0)
+        except Interrupted as e:
+            reason = f"signal {e.args[0]}"
+        finally:
+            self._end(log, reason, wall0)
+        return 0
+
+    def _wait_for_companion(self) -> int | None:
+        """Wait for the companion's HEARTBEAT (it becomes the peer); the exit status when
+        the run ends before it starts (no companion in time, or stopped), else None."""
         deadline = time.monotonic() + self.connect_timeout_s
         while self.peer is None and not self._stop:  # bounded by connect_timeout_s
             if time.monotonic() >= deadline:
@@ -203,107 +221,123 @@ class SitlServer:
         if self.peer is None:
             self.sock.close()
             return 0
-        log = McapLog(self.log_path) if self.log_path else None
-        if log:
-            log.metadata("run", {"scenario": self.name, "process": "sitl", "speedup": str(self.speedup),
-                                 "seed": str(p.seed)})
-            log.metadata("params", p.as_dict())
-            log.channel("/truth", TRUTH_FIELDS)
-            log.channel("/commands", CMD_FIELDS)
-            log.event(0.0, f"sitl start: {self.name}")  # no ports: the same seed gives the same log
-        self.say(f"companion at {self.peer[0]}:{self.peer[1]}; lockstep at "
-                 f"{'max speed' if not self.speedup else f'{self.speedup:g}x real time'}")
+        return None
+
+    def _open_log(self) -> McapLog | None:
+        if not self.log_path:
+            return None
+        log = McapLog(self.log_path)
+        log.metadata("run", {"scenario": self.name, "process": "sitl", "speedup": str(self.speedup),
+                             "seed": str(self.p.seed)})
+        log.metadata("params", self.p.as_dict())
+        log.channel("/truth", TRUTH_FIELDS)
+        log.channel("/commands", CMD_FIELDS)
+        log.event(0.0, f"sitl start: {self.name}")  # no ports: the same seed gives the same log
+        return log
+
+    def _lockstep(self, log: McapLog | None, wall0: float) -> str:
+        """Observation, answer, plant steps, until a defined end; returns why it ended."""
+        p = self.p
         ctrl_dt = 1.0 / p.ctrl_rate_hz
-        wall0 = time.monotonic()
         pace0 = wall0  # the wall time sim time 0 is paced from (moves on after a hold)
         seen: set[str] = set()
-        reason = "stopped"
         tr = self.plant.truth()
         obs = self._observation(tr, self.sensors.poll(tr))
         k = 0
-        try:
-            while not self._stop:
-                t = tr.t_s
-                if self.speedup:
-                    lag = pace0 + t / self.speedup - time.monotonic()
-                    if lag > 0:
-                        time.sleep(lag)
-                self._send_all(obs)
-                if log and k % self.log_every == 0:
-                    log.write("/truth", t, [getattr(tr, f) for f in TRUTH_FIELDS])
-                    log.write_pose(t, tr.x_m, tr.y_m, tr.psi_rad)
-                if self.duration_s is not None and t >= self.duration_s - 1e-9:
-                    reason = f"duration {self.duration_s:g} s reached"  # the last observation sent
-                    break
-                # wait for the answer to this observation
-                t_us, answered, bye = us(t), None, False
-                silent_until = time.monotonic() + self.timeout_s
-                while answered is None and not bye and not self._stop:  # bounded by timeout_s
-                    left = silent_until - time.monotonic()
-                    if left <= 0:
-                        break
-                    for m, addr in self._recv(left):
-                        name = m.get_type()
-                        if name == "HIL_ACTUATOR_CONTROLS":
-                            if m.time_usec == t_us:
-                                answered = m
-                            elif m.time_usec < t_us:
-                                self._send_all(obs)  # our observation was lost: send it again
-                        elif name == "HEARTBEAT":
-                            if m.system_status == mavlink.MAV_STATE_POWEROFF:
-                                bye = True
-                            else:  # alive (it may be holding time still while idle), or reconnecting
-                                self.peer = addr
-                                silent_until = time.monotonic() + self.timeout_s
-                                self._send_all(obs)
-                if bye:
-                    reason = "companion said goodbye"
-                    break
-                if answered is None:
-                    if not self._stop:
-                        reason = f"companion silent for {self.timeout_s:g} s"
-                    break
-                if self.speedup:
-                    # a companion holding time still (idle, companion/app.py) or slow: pace on
-                    # from now rather than run unpaced to catch up
-                    behind = time.monotonic() - (pace0 + (t + ctrl_dt) / self.speedup)
-                    if behind > 0.1:
-                        pace0 += behind
-                c = answered.controls
-                self.cmd = (c[0], c[1], c[2])
-                dt = c[3] if c[3] > 0 else ctrl_dt
-                n = max(1, int(round(dt * p.plant_rate_hz)))
-                if log and k % self.log_every == 0:
-                    log.write("/commands", t, self.cmd)
-                self.plant.step(self.cmd[0], self.cmd[1], self.cmd[2], n)
-                k += 1
-                self.steps = k
-                tr = self.plant.truth()
-                new = [(nm, te) for nm, te in self.plant.events.items() if nm not in seen]
-                for nm, te in new:
-                    seen.add(nm)
-                    if log:
-                        log.event(te, f"plant event: {nm}", "error")
-                    self._send_all([mavlink.MAVLink_statustext_message(
-                        mavlink.MAV_SEVERITY_CRITICAL, f"plant event: {nm}".encode())])
-                if new:
-                    reason = f"ended by {new[0][0]}"
-                    self._send_all(self._observation(tr, []))
-                    break
-                obs = self._observation(tr, self.sensors.poll(tr))
-        except Interrupted as e:
-            reason = f"signal {e.args[0]}"
-        finally:
-            wall = time.monotonic() - wall0
-            self.end_reason = reason
-            t_end = self.plant.truth().t_s
+        while not self._stop:
+            t = tr.t_s
+            if self.speedup:
+                lag = pace0 + t / self.speedup - time.monotonic()
+                if lag > 0:
+                    time.sleep(lag)
+            self._send_all(obs)
+            if log and k % self.log_every == 0:
+                log.write("/truth", t, [getattr(tr, f) for f in TRUTH_FIELDS])
+                log.write_pose(t, tr.x_m, tr.y_m, tr.psi_rad)
+            if self.duration_s is not None and t >= self.duration_s - 1e-9:
+                return f"duration {self.duration_s:g} s reached"  # the last observation sent
+            answered, bye = self._await_answer(t, obs)
+            if bye:
+                return "companion said goodbye"
+            if answered is None:
+                return "stopped" if self._stop else f"companion silent for {self.timeout_s:g} s"
+            if self.speedup:
+                # a companion holding time still (idle, companion/app.py) or slow: pace on
+                # from now rather than run unpaced to catch up
+                behind = time.monotonic() - (pace0 + (t + ctrl_dt) / self.speedup)
+                if behind > 0.1:
+                    pace0 += behind
+            self._step(answered.controls, t, k, log)
+            k += 1
+            self.steps = k
+            tr = self.plant.truth()
+            ended = self._plant_events(tr, seen, log)
+            if ended:
+                return ended
+            obs = self._observation(tr, self.sensors.poll(tr))
+        return "stopped"
+
+    def _await_answer(self, t: float, obs: list):
+        """(the HIL_ACTUATOR_CONTROLS answering the observation at t or None, whether the
+        companion said goodbye). None after ``timeout_s`` of silence: an answer to an older
+        observation resends this one, a HEARTBEAT (alive, or reconnecting) restarts the wait."""
+        t_us, answered, bye = us(t), None, False
+        silent_until = time.monotonic() + self.timeout_s
+        while answered is None and not bye and not self._stop:  # bounded by timeout_s
+            left = silent_until - time.monotonic()
+            if left <= 0:
+                break
+            for m, addr in self._recv(left):
+                name = m.get_type()
+                if name == "HIL_ACTUATOR_CONTROLS":
+                    if m.time_usec == t_us:
+                        answered = m
+                    elif m.time_usec < t_us:
+                        self._send_all(obs)  # our observation was lost: send it again
+                elif name == "HEARTBEAT":
+                    if m.system_status == mavlink.MAV_STATE_POWEROFF:
+                        bye = True
+                    else:  # alive (it may be holding time still while idle), or reconnecting
+                        self.peer = addr
+                        silent_until = time.monotonic() + self.timeout_s
+                        self._send_all(obs)
+        return answered, bye
+
+    def _step(self, c, t: float, k: int, log: McapLog | None) -> None:
+        """Hold the commands ``c`` (HIL_ACTUATOR_CONTROLS controls: omega1, omega2, fan and
+        the period, 0 for one control period) over the plant steps of that period."""
+        self.cmd = (c[0], c[1], c[2])
+        dt = c[3] if c[3] > 0 else 1.0 / self.p.ctrl_rate_hz
+        n = max(1, int(round(dt * self.p.plant_rate_hz)))
+        if log and k % self.log_every == 0:
+            log.write("/commands", t, self.cmd)
+        self.plant.step(self.cmd[0], self.cmd[1], self.cmd[2], n)
+
+    def _plant_events(self, tr, seen: set[str], log: McapLog | None) -> str | None:
+        """Report the plant events not seen yet (log, STATUSTEXT); when there are any, send
+        the final truth and return the reason the run ends."""
+        new = [(nm, te) for nm, te in self.plant.events.items() if nm not in seen]
+        for nm, te in new:
+            seen.add(nm)
             if log:
-                log.event(t_end, f"run end: {reason}")
-                log.close()
-            self.sock.close()
-            self.say(f"run end at t = {t_end:.2f} s after {wall:.2f} s ({t_end / wall if wall > 0 else 0:.1f}x): "
-                     f"{reason}" + (f"; log {self.log_path}" if self.log_path else ""))
-        return 0
+                log.event(te, f"plant event: {nm}", "error")
+            self._send_all([mavlink.MAVLink_statustext_message(
+                mavlink.MAV_SEVERITY_CRITICAL, f"plant event: {nm}".encode())])
+        if new:
+            self._send_all(self._observation(tr, []))
+            return f"ended by {new[0][0]}"
+        return None
+
+    def _end(self, log: McapLog | None, reason: str, wall0: float) -> None:
+        wall = time.monotonic() - wall0
+        self.end_reason = reason
+        t_end = self.plant.truth().t_s
+        if log:
+            log.event(t_end, f"run end: {reason}")
+            log.close()
+        self.sock.close()
+        self.say(f"run end at t = {t_end:.2f} s after {wall:.2f} s ({t_end / wall if wall > 0 else 0:.1f}x): "
+                 f"{reason}" + (f"; log {self.log_path}" if self.log_path else ""))
 
 
 def build_parser() -> argparse.ArgumentParser:
