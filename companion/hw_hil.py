@@ -45,6 +45,9 @@ from companion.hardware import HardwareSample  # noqa: E402
 from companion.messages import (EncoderMeasurement, Health, ImuMeasurement, PressureMeasurement,  # noqa: E402
                                 StateEstimate, TrackCommand, UwbMeasurement)
 from companion.params import Params  # noqa: E402
+# imported before the handshake: a cold import (~0.5 s) after the first observation made
+# the simulator give up waiting for the answer
+from estimator.ekf import Estimator  # noqa: E402
 
 DEFAULT_SITL = "127.0.0.1:14560"
 SYSID_COMPANION, SYSID_SITL = 1, 200
@@ -179,7 +182,6 @@ class HilHardware:
                 self._hello()
         t0 = self.truth
         if self.use_ekf:
-            from estimator.ekf import Estimator
             self.estimator = Estimator(p, initial=(t0.x_m, t0.y_m, t0.psi_rad), t_s=t0.t_s)
 
     # --- link -------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""The robot model the companion computes with (paper-model.md sections 2-5).
+"""The robot model the companion computes with (docs/model.md sections 2-5).
 
 Adsorption and seal forces, track normal loads, Wong's track force law and its
 inverse, lateral and turning resistance, the reduced dynamics used by the
@@ -6,7 +6,7 @@ computed-torque controller, and the minimum safe pressure dp_min(psi, gamma).
 
 Everything here runs in the control tick, so it is scalar ``math`` code: numpy's
 per-call overhead (about 1 us per small-array operation) exceeds the arithmetic.
-Signs follow paper-model.md section 1: body x forward, y left; track 1 left
+Signs follow docs/model.md section 1: body x forward, y left; track 1 left
 (y = +B/2), track 2 right; psi from the wall's X axis, psi = 90 deg heads up.
 """
 

@@ -92,7 +92,7 @@ SPECS: tuple[ParamSpec, ...] = (
     _p("r", 0.027, "m", 0.005, 0.5, "robot", "Sprocket pitch radius. T2."),
     _p("n_support", 5, "-", 2, 50, "robot",
        "Support wheels per track, used by the tipping condition of eq. 35. Chosen: the paper "
-       "does not give it; 5 is typical of a 0.28 m track (paper-model.md section 5)."),
+       "does not give it; 5 is typical of a 0.28 m track (docs/model.md section 5)."),
     _p("seal_ratio", 0.0, "-", 0.0, 100.0, "robot",
        "k_s = Fp / F_delta, chamber force over seal-edge force. 0 means geometric: the pressure "
        "falls linearly across the edge, F_delta = dp((l1+l2)d + 4d^2/3), k_s = 2.795 for T2. "
@@ -119,7 +119,7 @@ SPECS: tuple[ParamSpec, ...] = (
        "Longitudinal acceleration the safe pressure must support, in g. Paper 2.3."),
     _p("dp_min_form", "summed", "-", None, None, "safety",
        "Traction condition of dp_min: 'summed' is the paper's summed-traction form; 'per_track' "
-       "requires the lighter track alone to carry its share (paper-model.md section 5).",
+       "requires the lighter track alone to carry its share (docs/model.md section 5).",
        ("summed", "per_track")),
     _p("pressure_setpoint", "paper", "-", None, None, "safety",
        "'paper': Ks dp_min(psi, gamma) with worst-case acceleration at every instant. "
@@ -305,7 +305,7 @@ SENSOR_SPECS: tuple[ParamSpec, ...] = (
        "Half-width of the uniform jitter on the delay (default gives 50-100 ms)."),
     _p("uwb_dropout_prob", 0.01, "-", 0.0, 1.0, "sensors", "Probability that one sample is lost. Chosen."),
     _p("uwb_outlier_prob", 0.02, "-", 0.0, 1.0, "sensors",
-       "Probability of a multipath outlier per sample. Field notes use 2%."),
+       "Probability of a multipath outlier per sample. docs/clients.md section 3 uses 2%."),
     _p("uwb_outlier_m", 0.5, "m", 0.0, 10.0, "sensors",
        "Outlier magnitude: offset of uwb_outlier_m x U(1, 2) in a random direction. Chosen."),
     _p("uwb_blackout_rate_hz", 0.0, "1/s", 0.0, 10.0, "sensors",
@@ -360,7 +360,7 @@ SENSOR_SPECS: tuple[ParamSpec, ...] = (
     _p("baro_rate_hz", 50.0, "Hz", 1.0, 1000.0, "sensors", "Pressure gauge rate. Chosen."),
     _p("baro_sigma_pa", 2.0, "Pa", 0.0, 1000.0, "sensors",
        "White noise of dp. The datasheet's '0.2 Pa accuracy' is implausible; noise at the Pa level "
-       "(field notes section 3)."),
+       "(docs/clients.md section 3)."),
     _p("baro_quant_pa", 0.2, "Pa", 0.0, 100.0, "sensors", "Resolution: the datasheet's 0.2 Pa read as resolution."),
     _p("baro_latency_s", 0.01, "s", 0.0, 1.0, "sensors", "Gauge delay. Chosen."),
     _p("baro_freeze_t_s", -1.0, "s", -1.0, 1e6, "sensors",

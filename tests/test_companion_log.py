@@ -21,6 +21,7 @@ from mavlink_support import Gcs, free_udp_port
 from mission.items import change_speed, renumber, waypoint_wall
 from pymavlink.dialects.v20 import common as ml
 from sitl.companion_sim import build_companion
+pytestmark = pytest.mark.process  # every test here talks over loopback UDP or to a subprocess
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -120,6 +121,7 @@ def test_cli_log_closed_cleanly_on_signal(tmp_path, sig):
     assert meta["companion"]["link"] == f"udpin:127.0.0.1:{port}"
 
 
+@pytest.mark.slow
 def test_cli_default_log_name_and_off(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     base = [sys.executable, "-m", "sitl.companion_sim", "--link", f"udpin:127.0.0.1:{free_udp_port()}",

@@ -69,6 +69,7 @@ def _events(res, word):
 
 
 # --- faults -------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_uwb_blackout_degrades_recovers_and_the_position_holds(monkeypatch):
     res, t, pos, _, health, *_ = recorded_run("fault_uwb_blackout", monkeypatch)
     p = scenario.load("fault_uwb_blackout").make_params()
@@ -88,6 +89,7 @@ def test_uwb_blackout_degrades_recovers_and_the_position_holds(monkeypatch):
     assert m["lateral_rms_tail_m"] <= 0.02
 
 
+@pytest.mark.slow
 def test_uwb_outlier_bursts_are_gated_and_tracking_holds(monkeypatch):
     res, t, pos, *_ = recorded_run("fault_uwb_outliers", monkeypatch)
     p = scenario.load("fault_uwb_outliers").make_params()
@@ -105,6 +107,7 @@ def test_uwb_outlier_bursts_are_gated_and_tracking_holds(monkeypatch):
     assert _events(res, "DEGRADED (uwb)") and _events(res, "OK")
 
 
+@pytest.mark.slow
 def test_gyro_bias_step_is_flagged_and_followed(monkeypatch):
     res, t, pos, psi, health, b, b_true, e = recorded_run("fault_gyro_step", monkeypatch)
     p = scenario.load("fault_gyro_step").make_params()
@@ -134,6 +137,7 @@ def test_gauge_freeze_is_detected_and_the_run_completes(monkeypatch):
 
 
 # --- closed loop on the estimate ------------------------------------------------------------
+@pytest.mark.slow
 def test_flct_on_the_estimate_tracks_the_line_within_2_cm_and_beats_pid():
     flct, pid = run_cached("paper_straight"), run_cached("paper_straight", "pid")
     assert flct["lateral_rms_tail_m"] <= 0.02
@@ -141,6 +145,7 @@ def test_flct_on_the_estimate_tracks_the_line_within_2_cm_and_beats_pid():
     assert flct["lateral_rms_tail_m"] < pid["lateral_rms_tail_m"]
 
 
+@pytest.mark.slow
 def test_flct_on_the_estimate_tracks_the_circle_within_2_cm():
     # sideslip_learning = 'auto' does not learn s0 from the EKF's vy (drawn from the same
     # sideslip model): learning from it left the circle by 3-4 cm.
@@ -164,6 +169,7 @@ NEES_SEEDS = (0, 1, 2, 3)
 N_EFF_PER_RUN = 2
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["paper_straight", "paper_circle"])
 def test_pose_nees_mean_within_chi2_band(name):
     per_run = [run_cached(name, seed=s)["nees_mean"] for s in NEES_SEEDS]

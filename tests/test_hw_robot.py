@@ -1,12 +1,12 @@
 """The real robot's Hardware (companion/hw_robot.py): a UWB tag through a pseudo-terminal, a
-scripted IMU on a pipe, fake actuators; the companion's loop on it in real time."""
+scripted IMU on a pipe, fake actuators; the companion's loop on it. Every clock is injected
+(conftest.ManualClock): nothing here reads or asserts on the wall clock."""
 
 from __future__ import annotations
 
 import math
 import os
 import select
-import time
 
 import pytest
 
@@ -18,14 +18,6 @@ from companion.params import Params
 
 X0, Y0, PSI0 = 1.10, 0.95, math.pi / 2  # where the robot stands
 GUESS = (1.0, 1.0, math.pi / 2)  # the estimator's initial pose
-
-
-class FakeClock:
-    def __init__(self, t: float = 1000.0) -> None:
-        self.t = t
-
-    def __call__(self) -> float:
-        return self.t
 
 
 class ScriptedSensor:
@@ -98,16 +90,8 @@ def tag_frame(system_time_ms: int) -> bytes:
         eop_m=(0.05, 0.05, 0.1), voltage_v=4.9))
 
 
-@pytest.fixture
-def pty():
-    master, slave = os.openpty()
-    nlink.configure_raw(master)
-    yield master, os.ttyname(slave)
-    os.close(master)
-    os.close(slave)
-
-
-def build(p: Params | None = None, clock=time.monotonic, sensors=None, **kw):
+def build(p: Params | None, clock, sensors=None, **kw):
+    """RobotHardware on fake drivers, on ``clock`` (the manual_clock fixture)."""
     p = p or Params()
     tracks, fan = FakeTracks(), FakeFan()
     sensors = sensors if sensors is not None else [ScriptedSensor()]
@@ -115,9 +99,9 @@ def build(p: Params | None = None, clock=time.monotonic, sensors=None, **kw):
     return hw, sensors, tracks, fan
 
 
-def test_uwb_over_a_pty_and_imu_give_the_position(pty):
+def test_uwb_over_a_pty_and_imu_give_the_position(pty, manual_clock):
     master, slave_name = pty
-    p, clock = Params(), FakeClock()
+    p, clock = Params(), manual_clock
     uwb = nlink.SerialReader(slave_name, clock=clock)
     imu, gauge = ScriptedSensor(), ScriptedSensor()
     hw, _, _, _ = build(p, clock, [uwb, imu, gauge])
@@ -143,9 +127,9 @@ def test_uwb_over_a_pty_and_imu_give_the_position(pty):
     assert uwb.fd == -1 and imu.closed and gauge.closed
 
 
-def test_write_reaches_the_drivers_and_survives_their_errors():
-    clock = FakeClock()
-    hw, _, tracks, fan = build(clock=clock, actuator_recover_s=0.5)
+def test_write_reaches_the_drivers_and_survives_their_errors(manual_clock):
+    clock = manual_clock
+    hw, _, tracks, fan = build(None, clock, actuator_recover_s=0.5)
     hw.write(TrackCommand(0.0, 1.5, -0.5), 12000.0)
     assert tracks.calls == [(1.5, -0.5)] and fan.calls == [12000.0] and hw.cmd == (1.5, -0.5, 12000.0)
     assert hw.read().estimate.health != Health.FAILED
@@ -172,14 +156,14 @@ def test_write_reaches_the_drivers_and_survives_their_errors():
             raise OSError(5, "Input/output error")
 
     bad = Unplugged()
-    hw2, _, _, _ = build(clock=clock, sensors=[bad])
+    hw2, _, _, _ = build(None, clock, sensors=[bad])
     s = hw2.read()
     assert hw2.errors["sensor"] == 1 and s.estimate.health != Health.FAILED  # the estimator judges silence
     hw2.close()
 
 
-def test_close_stops_the_tracks_and_leaves_the_fan():
-    hw, (imu,), tracks, fan = build()
+def test_close_stops_the_tracks_and_leaves_the_fan(manual_clock):
+    hw, (imu,), tracks, fan = build(None, manual_clock)
     hw.write(TrackCommand(0.0, 1.0, 1.0), 15000.0)
     hw.close()
     hw.close()  # idempotent
@@ -190,35 +174,41 @@ def test_close_stops_the_tracks_and_leaves_the_fan():
     def broken_stop():
         raise OSError(5, "gone")
     tracks_fail.stop = broken_stop
-    hw = RobotHardware(Params(), [], tracks_fail, FakeFan(), GUESS)
+    hw = RobotHardware(Params(), [], tracks_fail, FakeFan(), GUESS, clock=manual_clock)
     hw.close()  # must not raise
     assert hw.errors["tracks"] == 1
 
 
-def test_companion_loop_paces_on_the_wall_clock():
+def test_companion_loop_paces_on_the_wall_clock(manual_clock, udp_link):
+    """Not lockstep: the loop ticks once per period of its wall clock and waits in between,
+    and the hardware's time is that same clock. One injected clock for both (as aboard, where
+    both are time.monotonic): the loop's waits advance it, so the counts are exact."""
     from companion.app import Companion
     from companion.mavlink.params_protocol import ParamStore
-    from mavlink_support import free_udp_port
+    clock = manual_clock
     store = ParamStore(Params(), None)
-    hw, (imu,), tracks, fan = build(store.params)
+    hw, (imu,), tracks, fan = build(store.params, clock)
     assert hw.lockstep is False
-    app = Companion(store, hw, f"udpin:127.0.0.1:{free_udp_port()}")
+    app = clock.drive(Companion(store, hw, udp_link, wall_clock=clock))
+    period = 1.0 / store.params.ctrl_rate_hz
     try:
-        t0, t_hw0 = time.monotonic(), hw.now()
-        app.run(duration_s=0.3, record_ticks=True)
-        wall_s = time.monotonic() - t0
-        assert 0.28 <= wall_s < 1.0
+        t0, t_hw0 = clock(), hw.now()
+        app.run(duration_s=30.5 * period, record_ticks=True)  # 31 periods: t0, t0 + period, ...
         n = len(app.tick_wall)
-        assert 20 <= n <= 40, n  # ~30 ticks at 100 Hz, not thousands
-        assert 20 <= len(tracks.calls) <= 42  # each tick writes, plus the safe state
-        assert hw.now() - t_hw0 == pytest.approx(wall_s, abs=0.02)  # hardware time is real time
+        assert n == 31, n  # one tick a period, not as many as the CPU allows
+        assert app.tick_wall[0] == t0
+        assert [b - a for a, b in zip(app.tick_wall, app.tick_wall[1:])] == pytest.approx([period] * 30)
+        assert sum(clock.waits) == pytest.approx(n * period)  # the time between ticks is waited
+        assert len(tracks.calls) == n + 1 and len(fan.calls) == n + 1  # each tick, then the safe state
+        assert clock() - t0 == pytest.approx(n * period)
+        assert hw.now() - t_hw0 == pytest.approx(clock() - t0, abs=1e-12)  # hardware time is that clock
         assert tracks.calls[-1] == (0.0, 0.0) and fan.calls[-1] > 0.0  # safe state: fan holding
     finally:
         app.close()
     assert tracks.stopped == 1 and imu.closed and fan.calls[-1] > 0.0
 
 
-def test_make_hardware_names_what_is_missing(monkeypatch, pty):
+def test_make_hardware_names_what_is_missing(monkeypatch, pty, manual_clock):
     monkeypatch.delenv("WALLCLIMB_UWB", raising=False)
     with pytest.raises(MissingDriverError) as e:
         make_hardware(Params())
@@ -232,23 +222,27 @@ def test_make_hardware_names_what_is_missing(monkeypatch, pty):
     assert [m.split(" ")[0] for m in e.value.missing] == ["chamber", "track", "fan"]
     # with doubles for what does not exist yet, it builds on the real UWB driver
     hw = make_hardware(Params(), imu=ScriptedSensor(), gauge=ScriptedSensor(), tracks=FakeTracks(),
-                       fan=FakeFan())
+                       fan=FakeFan(), clock=manual_clock)
     try:
         assert isinstance(hw.sensors[0], nlink.SerialReader) and hw.sensors[0].path == slave_name
-        assert hw.read().t_s >= 0.0
+        assert hw.sensors[0].clock is manual_clock  # the driver stamps on the hardware's clock
+        assert hw.read().t_s == 0.0  # hardware time starts at construction
+        manual_clock.advance(0.25)
+        assert hw.read().t_s == pytest.approx(0.25)
     finally:
         hw.close()
     assert parse_serial("/dev/ttyUSB0") == ("/dev/ttyUSB0", 921600)
     assert parse_serial("/dev/ttyUSB0:115200") == ("/dev/ttyUSB0", 115200)
 
 
-def test_a_robot_has_no_truth(monkeypatch):
+def test_a_robot_has_no_truth(monkeypatch, manual_clock):
     p = Params(estimator="truth")
     with pytest.raises(ValueError, match="no truth"):
-        RobotHardware(p, [], FakeTracks(), FakeFan(), GUESS)
+        RobotHardware(p, [], FakeTracks(), FakeFan(), GUESS, clock=manual_clock)
     monkeypatch.setenv("WALLCLIMB_UWB", "/nonexistent/tty")
     with pytest.raises(ValueError, match="no truth"):  # refused before any device is opened
-        make_hardware(p, imu=ScriptedSensor(), gauge=ScriptedSensor(), tracks=FakeTracks(), fan=FakeFan())
+        make_hardware(p, imu=ScriptedSensor(), gauge=ScriptedSensor(), tracks=FakeTracks(), fan=FakeFan(),
+                      clock=manual_clock)
 
 
 def test_never_imports_sitl():

@@ -23,6 +23,7 @@ import pytest
 from companion.mavlink.params_protocol import EXPOSED
 from mavlink_support import running_companion
 from mission import plan as mp
+pytestmark = pytest.mark.process  # every test here talks over loopback UDP or to a subprocess
 
 PLANS = Path(__file__).resolve().parents[1] / "mission" / "plans"
 
@@ -113,6 +114,7 @@ def mavproxy_vehicle(tmp_path):
             mpx.close()
 
 
+@pytest.mark.slow
 def test_wp_load_list_arm_mode_auto(mavproxy_vehicle, tmp_path):
     app, mpx = mavproxy_vehicle
     wpl = tmp_path / "straight.txt"

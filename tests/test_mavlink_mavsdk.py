@@ -23,6 +23,7 @@ from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
 from companion.params import Params  # noqa: E402
 from mavlink_support import free_udp_port, running_companion  # noqa: E402
 from mission.items import WallMap  # noqa: E402
+pytestmark = pytest.mark.process  # every test here talks over loopback UDP or to a subprocess
 
 
 @pytest.fixture(scope="module")

@@ -37,6 +37,7 @@ from companion.params import Params
 from mavlink_support import Gcs, running_companion
 from mission import plan as mp
 from pymavlink.dialects.v20 import common as ml
+pytestmark = pytest.mark.process  # every test here talks over loopback UDP or to a subprocess
 
 PLANS = Path(__file__).resolve().parents[1] / "mission" / "plans"
 CMD_ACK_S = 3.0        # Vehicle::_mavCommandAckTimeoutMSecs

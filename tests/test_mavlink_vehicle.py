@@ -28,6 +28,7 @@ def vehicle(tmp_path_factory):
         gcs.close()
 
 
+@pytest.mark.process
 def test_heartbeat_identity(vehicle):
     app, gcs, _, _ = vehicle
     hb = gcs.wait("HEARTBEAT", cond=lambda m: m.get_srcComponent() == 1)
@@ -41,6 +42,7 @@ def test_heartbeat_identity(vehicle):
     assert gcs.conn.mode_mapping()["AUTO"] == modes.AUTO.number
 
 
+@pytest.mark.process
 def test_heartbeat_rate(vehicle):
     _, gcs, _, _ = vehicle
     gcs.drain()
@@ -53,6 +55,7 @@ def test_heartbeat_rate(vehicle):
     assert all(0.8 < b - a < 1.2 for a, b in zip(t, t[1:]))
 
 
+@pytest.mark.process
 def test_autopilot_version_capabilities(vehicle):
     _, gcs, _, _ = vehicle
     ack = gcs.command(ml.MAV_CMD_REQUEST_MESSAGE, 148)
@@ -78,6 +81,7 @@ def _acks(gcs, cmd, t=0.4):
     return n
 
 
+@pytest.mark.process
 @pytest.mark.parametrize("cmd,params,result", [
     (31999, (), ml.MAV_RESULT_UNSUPPORTED),                    # unknown command
     (ml.MAV_CMD_REQUEST_MESSAGE, (435,), ml.MAV_RESULT_UNSUPPORTED),  # QGC: AVAILABLE_MODES
@@ -100,6 +104,7 @@ def test_every_command_gets_exactly_one_ack(vehicle, cmd, params, result):
     assert _acks(gcs, cmd) == 0  # exactly one
 
 
+@pytest.mark.process
 def test_command_int_answered(vehicle):
     _, gcs, _, _ = vehicle
     gcs.mav.command_int_send(1, 1, 0, 31998, 0, 0, 0, 0, 0, 0, 0, 0, 0)
@@ -107,6 +112,7 @@ def test_command_int_answered(vehicle):
     assert ack.result == ml.MAV_RESULT_UNSUPPORTED
 
 
+@pytest.mark.process
 def test_mode_changes_both_encodings_and_heartbeat_follows(vehicle):
     _, gcs, _, _ = vehicle
     # Rover number (MAVProxy 'mode MANUAL'): p1=1, p2=0, p3=0
@@ -137,6 +143,7 @@ def test_mode_decoding():
     assert modes.AUTO.custom_mode("ardupilot") == 10
 
 
+@pytest.mark.process
 def test_arm_disarm_and_heartbeat(vehicle):
     app, gcs, _, _ = vehicle
     assert gcs.command(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == ml.MAV_RESULT_ACCEPTED
@@ -149,6 +156,7 @@ def test_arm_disarm_and_heartbeat(vehicle):
 
 
 # --- parameters ------------------------------------------------------------------------------
+@pytest.mark.process
 def test_param_list_complete_with_indices(vehicle):
     _, gcs, _, _ = vehicle
     gcs.drain()
@@ -165,6 +173,7 @@ def test_param_list_complete_with_indices(vehicle):
     assert all(len(m.param_id) <= 16 for m in got.values())
 
 
+@pytest.mark.process
 def test_param_read_by_name_and_index(vehicle):
     _, gcs, _, _ = vehicle
     gcs.mav.param_request_read_send(1, 1, b"Kx", -1)
@@ -180,6 +189,7 @@ def test_param_read_by_name_and_index(vehicle):
     assert gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == pid) is not None
 
 
+@pytest.mark.process
 def test_param_set_echo_persist_and_refusal(vehicle):
     app, gcs, _, pfile = vehicle
     gcs.mav.param_set_send(1, 1, b"Ks", 2.5, ml.MAV_PARAM_TYPE_REAL32)
@@ -212,6 +222,7 @@ def test_param_set_echo_persist_and_refusal(vehicle):
     assert gcs.wait("STATUSTEXT", cond=lambda m: "no_such_param" in m.text) is not None
 
 
+@pytest.mark.process
 def test_estimator_param_is_stored_and_said_to_wait_for_restart(vehicle):
     """The EKF lives in the hardware and is built once: a changed EKF parameter is stored and
     echoed, and a STATUSTEXT says it takes effect at restart (the parameter file keeps it)."""
@@ -226,6 +237,7 @@ def test_estimator_param_is_stored_and_said_to_wait_for_restart(vehicle):
     gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "ekf_delay_s")
 
 
+@pytest.mark.process
 def test_params_persist_across_restart(tmp_path):
     pfile = tmp_path / "p.json"
     with running_companion(param_file=pfile) as (app, port):
@@ -253,6 +265,7 @@ def test_param_encodings():
     assert decode(ch, encode(ch, "pid", True), True) == 1
 
 
+@pytest.mark.process
 def test_mavftp_nak(vehicle):
     _, gcs, _, _ = vehicle
     payload = bytearray(251)
@@ -269,6 +282,7 @@ def test_mavftp_nak(vehicle):
     assert int.from_bytes(pl[0:2], "little") == 8
 
 
+@pytest.mark.process
 def test_bad_frames_do_not_crash(vehicle):
     app, gcs, port, _ = vehicle
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -286,6 +300,7 @@ def test_bad_frames_do_not_crash(vehicle):
     assert app.vehicle.stats["handler_errors"] == 0
 
 
+@pytest.mark.process
 def test_long_statustext_is_chunked(vehicle):
     app, gcs, _, _ = vehicle
     gcs.drain()

@@ -77,6 +77,8 @@ def _kill_mid_run(tmp_path: Path, sig: int, min_sim_s: float = 8.0, timeout_s: f
     return log, _progress(shared), rc
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_sigkill_mid_run_loses_under_a_second_and_review_says_cut_short(tmp_path):
     log, written_t, rc = _kill_mid_run(tmp_path, signal.SIGKILL)
     assert rc == -signal.SIGKILL
@@ -112,6 +114,8 @@ def test_sigkill_mid_run_loses_under_a_second_and_review_says_cut_short(tmp_path
     assert not again.truncated and again.last_t_s == data.last_t_s
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_sigterm_finishes_the_file(tmp_path):
     log, written_t, rc = _kill_mid_run(tmp_path, signal.SIGTERM, min_sim_s=3.0)
     assert rc == -signal.SIGTERM  # still dies of the signal, after finishing the log
@@ -122,6 +126,7 @@ def test_sigterm_finishes_the_file(tmp_path):
         assert make_reader(f).get_summary().statistics.message_count == data.messages
 
 
+@pytest.mark.process
 def test_killed_before_the_first_chunk_keeps_schemas_and_metadata(tmp_path):
     # A writer that never closed a chunk: its header, schemas, channels and metadata are on
     # disk already (written outside chunks), so the file is readable and says so.

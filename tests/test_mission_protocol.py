@@ -12,6 +12,7 @@ from companion.params import Params
 from mavlink_support import Gcs, running_companion
 from mission.items import home_item, waypoint_wall
 from pymavlink.dialects.v20 import common as ml
+pytestmark = pytest.mark.process  # every test here talks over loopback UDP or to a subprocess
 
 P = Params()
 

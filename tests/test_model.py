@@ -1,7 +1,7 @@
 """Unit tests of companion/model.py against hand calculations with Table 2 numbers.
 
 Every expected value below is written out as arithmetic on the literal numbers of
-Table 2 (paper-model.md section 7) so that a wrong formula in model.py cannot make
+Table 2 (docs/model.md section 7) so that a wrong formula in model.py cannot make
 its own test pass. Recurring hand values:
 
     G    = m g                  = 2.73 * 9.81                       = 26.7813 N
@@ -47,7 +47,7 @@ def geo() -> RobotModel:
 
 @pytest.fixture(scope="module")
 def ks2() -> RobotModel:
-    """Seal ratio 2 (as if the safety factor were the seal ratio): paper-model check values."""
+    """Seal ratio 2 (as if the safety factor were the seal ratio): docs/model.md section 5 check values."""
     return RobotModel(Params(seal_ratio=2.0))
 
 
@@ -65,7 +65,7 @@ def test_geometric_seal_ratio(geo):
     # k_s = Ap / ((l1 + l2) d + 4 d^2 / 3) = 0.034547 / 0.01236 = 2.7951
     assert geo.k_s == pytest.approx(0.034547 / 0.01236, rel=1e-12)
     assert geo.k_s == pytest.approx(2.795, abs=5e-4)
-    # F_delta ~= 0.358 Fp (paper-model section 2)
+    # F_delta ~= 0.358 Fp (docs/model.md section 2)
     assert 1.0 / geo.k_s == pytest.approx(0.3578, abs=1e-4)
 
 
@@ -340,7 +340,7 @@ def test_s0_sideways_at_setpoint_by_hand(geo, ks2):
     s0 = geo.s0_balance(0.0, 0.0, pd, fn)
     assert s0 == pytest.approx(-26.7813 * 0.28 * math.tanh(0.2 / 0.05) / (2 * 0.388 * fn), rel=1e-12)
     assert s0 == pytest.approx(-0.08440, abs=1e-4)
-    assert 0.06 <= abs(s0) <= 0.09              # paper-model section 3
+    assert 0.06 <= abs(s0) <= 0.09              # docs/model.md section 3
     # k_s = 2: set-point 3100.85 Pa, F_N 107.126 N, s0 = -0.0901 m (the top of "about 0.06-0.09")
     fn2 = _fn_setpoint_sideways(2.0)
     s0_2 = ks2.s0_balance(0.0, 0.0, pd, fn2)
@@ -423,7 +423,7 @@ def test_seal_drag_limits(geo):
     assert geo.seal_drag(dp, 0.0, 0.0, 0.05)[1] == pytest.approx(0.224 * 37.08, rel=1e-3)
 
 
-# paper-model section 4: S_bar[1] = s0 D_y + M_seal, the seal's lateral friction acting through s0.
+# docs/model.md section 4: S_bar[1] = s0 D_y + M_seal, the seal's lateral friction acting through s0.
 def test_seal_moment_depends_on_s0(geo):
     s_centre = geo.reduced_dynamics(0.0, 0.0, 0.2, 0.0, 0.0, 3312.0).S[1]
     s_shift = geo.reduced_dynamics(0.0, 0.0, 0.2, -0.085, 0.0, 3312.0).S[1]
@@ -631,7 +631,7 @@ def test_dp_min_continuous_at_sideways_headings(form, ks):
 
 
 def test_dp_min_inclined_steering_claim(ks2, geo):
-    """paper-model section 5: at gamma = 45 deg the mu_t G sin(gamma) term 'raises this
+    """docs/model.md section 5: at gamma = 45 deg the mu_t G sin(gamma) term 'raises this
     condition from 1.10 to 1.52 kPa'. By hand (k_s = 2, psi = 0):
       without the term: G cos45 / (0.5 Ap) = 18.93724 / 0.0172735 = 1096.32 Pa
       with it: (18.93724 + 0.388 * 18.93724) / 0.0172735 = 26.28489 / 0.0172735 = 1521.69 Pa

@@ -8,7 +8,7 @@ import pytest
 
 from companion.params import SPEC_BY_NAME, SPECS, Params, describe_table
 
-# Table 2 of Zhang et al. 2024 (paper-model.md section 7), parameter name -> value.
+# Table 2 of Zhang et al. 2024 (docs/model.md section 7), parameter name -> value.
 TABLE2 = {
     "m": 2.73, "Iz": 0.0383, "l": 0.28, "B": 0.3, "H": 0.116, "b": 0.045,
     "l1": 0.193, "l2": 0.179, "d": 0.03, "r": 0.027, "Ks": 2.0,
@@ -27,7 +27,7 @@ def test_defaults_equal_table2(name, value):
 def test_other_documented_defaults():
     p = Params()
     assert p.g == 9.81
-    assert p.n_support == 5 and isinstance(p.n_support, int)       # paper-model section 5
+    assert p.n_support == 5 and isinstance(p.n_support, int)       # docs/model.md section 5
     assert p.a_max_g == 0.24                                         # paper 2.3
     assert p.seal_ratio == 0.0                                       # 0 = geometric
     assert p.dp_min_form == "summed"

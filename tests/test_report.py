@@ -27,6 +27,7 @@ def _table_rows(text: str, section: str) -> list[list[str]]:
             for line in body.splitlines() if line.startswith("|") and not line.startswith("|---")]
 
 
+@pytest.mark.slow
 def test_quick_report_is_written_where_asked(quick_report, tmp_path):
     path, text = quick_report
     assert path.name == "r.md" and path.exists()
@@ -36,6 +37,7 @@ def test_quick_report_is_written_where_asked(quick_report, tmp_path):
         assert heading in text
 
 
+@pytest.mark.slow
 def test_paper_straight_has_flct_and_pid_columns_and_verdicts(quick_report):
     _, text = quick_report
     rows = _table_rows(text, "### paper_straight")
@@ -60,6 +62,7 @@ def test_paper_straight_has_flct_and_pid_columns_and_verdicts(quick_report):
         assert m, claim
 
 
+@pytest.mark.slow
 def test_verdict_agrees_with_the_table(quick_report):
     _, text = quick_report
     rows = {r[0]: r[1:] for r in _table_rows(text, "### paper_straight")[1:]}
@@ -70,6 +73,7 @@ def test_verdict_agrees_with_the_table(quick_report):
     assert ans == expected
 
 
+@pytest.mark.slow
 def test_summary_names_both_quick_scenarios(quick_report):
     _, text = quick_report
     rows = _table_rows(text, "## 2.")
@@ -77,6 +81,7 @@ def test_summary_names_both_quick_scenarios(quick_report):
     assert names == ["paper_straight", "paper_circle"]
 
 
+@pytest.mark.slow
 def test_figures_exist_are_png_and_every_link_resolves(quick_report):
     path, text = quick_report
     links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
@@ -93,6 +98,7 @@ def test_figures_exist_are_png_and_every_link_resolves(quick_report):
     assert pngs and all(p.read_bytes()[:8] == PNG_SIGNATURE for p in pngs)
 
 
+@pytest.mark.slow
 def test_paths_are_read_back_from_the_mcap_log(quick_report):
     _, text = quick_report
     counts = re.findall(r"Log messages read back on /truth and /reference: FLCT (\d+), PID (\d+)", text)
@@ -100,6 +106,7 @@ def test_paths_are_read_back_from_the_mcap_log(quick_report):
     assert all(int(a) > 0 and int(b) > 0 for a, b in counts)
 
 
+@pytest.mark.slow
 def test_report_is_date_free(quick_report):
     _, text = quick_report
     assert not re.search(r"\b20\d\d-\d\d-\d\d\b", text)

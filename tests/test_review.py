@@ -73,6 +73,7 @@ def test_at_the_default_log_rate_the_metrics_agree_closely_and_say_why_they_diff
     assert m["min_pressure_margin_pa"] == pytest.approx(res.metrics["min_pressure_margin_pa"], abs=5.0)
 
 
+@pytest.mark.slow
 def test_review_timeline_plots_and_cli(full_rate_run, tmp_path, capsys):
     _, path, _ = full_rate_run
     out = tmp_path / "plots"
@@ -92,6 +93,7 @@ def test_review_timeline_plots_and_cli(full_rate_run, tmp_path, capsys):
     assert "log: complete" in text and "settling_time_s" in text
 
 
+@pytest.mark.slow
 def test_compare_overlays_flct_and_pid(tmp_path):
     s = _short("paper_circle", 8.0)
     paths = []

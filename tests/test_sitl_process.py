@@ -1,5 +1,10 @@
 """SITL as its own process (sitl/sitl_process.py) and the companion's side of the boundary
-(companion/hw_hil.py): lockstep metrics against the in-process runner, speed, defined ends."""
+(companion/hw_hil.py): lockstep metrics against the in-process runner, speed, defined ends.
+
+No assertion here is on elapsed wall time: what is asserted is simulated (hardware) time,
+counts and order. Wall time only bounds waits (a hang fails on a timeout), and drives the
+simulator's and the link's own wall-clock timeouts, which these tests exercise but do not time.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +15,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 
 import pytest
 from mcap.reader import make_reader
@@ -20,19 +24,8 @@ from companion.mavlink import modes
 from companion.params import Params
 from sitl.lockstep_check import COMPARED, compare, run_lockstep, start_sitl
 from sitl.runner import run
-from sitl.scenario import load
 from sitl.hil_codec import WireCodec, encode_record
 from sitl.sitl_process import mavlink
-
-
-@pytest.fixture
-def procs():
-    started: list[subprocess.Popen] = []
-    yield started
-    for p in started:  # teardown: whatever a test left running
-        if p.poll() is None:
-            p.kill()
-        p.wait(5)
 
 
 def _sitl(procs, scenario="paper_straight", sets=(), **kw):
@@ -47,6 +40,13 @@ def _log_summary(path):
         msgs = [(ch.topic, m.log_time, m.data) for _s, ch, m in r.iter_messages()]
     events = [json.loads(d)["message"] for t, _lt, d in msgs if t == "/events"]
     return msgs, events
+
+
+def _sim_times(msgs, topic):
+    """Sim time (s) of each message on topic: log_time from the simulator's first event
+    ("sitl start", logged at sim time 0)."""
+    t0 = next(lt for t, lt, _d in msgs if t == "/events")
+    return [(lt - t0) / 1e9 for t, lt, _d in msgs if t == topic]
 
 
 def test_wire_codec_round_trip():
@@ -64,10 +64,11 @@ def test_wire_codec_round_trip():
     assert decode_record(rx.parse_buffer(encode_record(recs[3])[0].pack(mav))[0]).omega1_rps == 1.0 / 3.0
 
 
-def test_lockstep_truth_mode_matches_in_process(procs):
-    scn = load("paper_straight")
+@pytest.mark.process
+@pytest.mark.slow
+def test_lockstep_truth_mode_matches_in_process(procs, scenario_params):
     sets = ["estimator=truth"]
-    p = scn.make_params().with_assignments(sets)
+    scn, p = scenario_params("paper_straight", sets)
     ref = run(scn, p, keep_series=False).metrics
     proc, port = _sitl(procs, sets=sets)
     got = run_lockstep(scn, p, port)
@@ -95,14 +96,15 @@ def test_in_process_wire_codec_is_bit_identical_to_the_mavlink_round_trip():
     assert w.pose(0.2, 0.1, 1.0) == pytest.approx((0.2, 0.1, 1.0), abs=1e-7)
 
 
-def test_lockstep_ekf_matches_in_process(procs):
+@pytest.mark.process
+@pytest.mark.slow
+def test_lockstep_ekf_matches_in_process(procs, scenario_params):
     """With the estimator in the loop a 1e-7 difference can flip a gating decision, so the two
     paths only agree because the in-process runner feeds its estimator the wire's numbers
     (sitl/hil_codec.py): the same records, times and initial pose. What is left is the float32
     of the truth the metrics are computed on."""
-    scn = load("paper_straight")
     sets = ["estimator=ekf"]
-    p = scn.make_params().with_assignments(sets)
+    scn, p = scenario_params("paper_straight", sets)
     ref = run(scn, p, keep_series=False).metrics
     proc, port = _sitl(procs, sets=sets)
     got = run_lockstep(scn, p, port)
@@ -111,10 +113,12 @@ def test_lockstep_ekf_matches_in_process(procs):
     assert compare(ref, got) < 1e-6, {k: (ref[k], got[k]) for k in COMPARED}
 
 
-def test_same_seed_same_log(procs, tmp_path):
-    scn = dataclasses.replace(load("paper_straight"), duration_s=2.0)
+@pytest.mark.process
+@pytest.mark.slow
+def test_same_seed_same_log(procs, tmp_path, scenario_params):
     sets = ["estimator=ekf", "seed=5"]
-    p = scn.make_params().with_assignments(sets)
+    scn, p = scenario_params("paper_straight", sets)
+    scn = dataclasses.replace(scn, duration_s=2.0)
     logs = []
     for k in range(2):
         path = tmp_path / f"run{k}.mcap"
@@ -125,31 +129,47 @@ def test_same_seed_same_log(procs, tmp_path):
     assert len(logs[0]) > 100 and logs[0] == logs[1]
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_sitl_stops_and_closes_its_log_when_the_companion_is_killed(procs, tmp_path):
+    """The companion answers N observations, then falls silent and is killed: the simulator
+    ends on its silence timeout (the 0.5 s asked for, named in its run-end event) at the sim
+    time of the last observation it sent (lockstep: not one step more), and closes its log."""
+    n_steps, dt = 50, 0.01
     path = tmp_path / "killed.mcap"
     proc, port = _sitl(procs, log=str(path), timeout_s=0.5, speedup="1")
     companion = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+        import sys
+        import estimator.ekf  # warm: HilHardware imports it between the first observation and
+        # its answer, and cold that takes longer than the simulator's 0.5 s silence timeout
         from companion.hw_hil import HilHardware
         from companion.messages import TrackCommand
         from companion.params import Params
         hw = HilHardware(Params(), ("127.0.0.1", {port}))
         print("connected", flush=True)
-        for _ in range(100000):
-            hw.read(); hw.write(TrackCommand(0.0, 0.5, 0.5), 20000.0); hw.step(0.01)
-        """)], stdout=subprocess.PIPE, text=True)
+        for _ in range({n_steps}):
+            hw.read(); hw.write(TrackCommand(0.0, 0.5, 0.5), 20000.0); hw.step({dt})
+        print(f"stepped {{hw.now()!r}} lost={{hw.lost}}", flush=True)
+        sys.stdin.read()  # alive but silent until killed
+        """)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     procs.append(companion)
     assert companion.stdout.readline().strip() == "connected"
-    time.sleep(0.5)  # real time (speedup 1): about 50 steps
+    word, t_companion, lost = companion.stdout.readline().split()
+    assert word == "stepped" and lost == "lost=False"  # every step answered by the simulator
+    assert float(t_companion) == pytest.approx(n_steps * dt, abs=1e-6)
     companion.send_signal(signal.SIGKILL)
     companion.wait(5)
-    t0 = time.monotonic()
-    assert proc.wait(5) == 0
-    assert time.monotonic() - t0 < 2.0  # the 0.5 s silence timeout, not a hang
+    assert proc.wait(5) == 0  # a hang fails here (TimeoutExpired)
     msgs, events = _log_summary(path)  # a complete file: the reader needs its summary
-    assert any(t == "/truth" for t, _lt, _d in msgs)
-    assert events[-1] == "run end: companion silent for 0.5 s"
+    assert events[0].startswith("sitl start") and events[-1] == "run end: companion silent for 0.5 s"
+    t_end = _sim_times(msgs, "/events")[-1]  # of the run-end event
+    assert t_end == pytest.approx(n_steps * dt, abs=1e-6)  # where the companion left it
+    truth = _sim_times(msgs, "/truth")
+    assert truth and truth[0] == 0.0 and max(truth) <= t_end + 1e-9
+    assert truth == sorted(truth)
 
 
+@pytest.mark.process
 def test_sitl_without_a_companion_exits(procs):
     proc = subprocess.Popen([sys.executable, "-m", "sitl.sitl_process", "--port", "0",
                              "--connect-timeout", "0.5"], stderr=subprocess.DEVNULL)
@@ -157,15 +177,15 @@ def test_sitl_without_a_companion_exits(procs):
     assert proc.wait(20) == 3
 
 
-def test_companion_without_sitl_goes_to_its_estimator_failsafe(procs):
+@pytest.mark.process
+def test_companion_without_sitl_goes_to_its_estimator_failsafe(procs, udp_link):
     from companion.app import Companion
     from companion.mavlink.params_protocol import ParamStore
-    from mavlink_support import free_udp_port
     from mission.items import home_item, waypoint_wall
     proc, port = _sitl(procs, scenario=None, sets=["estimator=truth"])  # at (1, 1), heading up
     store = ParamStore(Params(estimator="truth"), None)
     hw = HilHardware(store.params, ("127.0.0.1", port), lost_after_s=0.3)
-    app = Companion(store, hw, f"udpin:127.0.0.1:{free_udp_port()}")
+    app = Companion(store, hw, udp_link)
     try:
         p = app.params
         app.vehicle.mission._store([home_item(p), waypoint_wall(1, hw.truth.x_m, hw.truth.y_m + 1.0, p)])
@@ -176,12 +196,16 @@ def test_companion_without_sitl_goes_to_its_estimator_failsafe(procs):
         proc.kill()
         proc.wait(5)
         t_kill = hw.now()
+        ticks = 0
         for _ in range(int(2.0 * p.ctrl_rate_hz)):  # bounded: 2 s of hardware time
             app.tick()
+            ticks += 1
             if app.mode is modes.HOLD:
                 break
         assert hw.lost
         assert app.mode is modes.HOLD and "ekf" in [f.name for f in app.failsafes.active]
+        # hardware time, which the lost steps advance one period each: the persistence
+        assert hw.now() - t_kill == pytest.approx(ticks / p.ctrl_rate_hz, abs=1e-9)
         assert hw.now() - t_kill == pytest.approx(p.fs_persist_s, abs=0.05)
         assert app.hw.cmd[0] == 0.0 and app.hw.cmd[1] == 0.0  # tracks stopped, fan still commanded
         assert app.hw.cmd[2] > 0.0
@@ -190,16 +214,18 @@ def test_companion_without_sitl_goes_to_its_estimator_failsafe(procs):
         hw.close()
 
 
-def test_an_idle_companion_faster_than_real_time_holds_time_and_keeps_the_simulator(procs):
+@pytest.mark.process
+def test_an_idle_companion_faster_than_real_time_holds_time_and_keeps_the_simulator(procs, udp_link):
     """At speedup > 1 time stands still while nothing drives (companion/app.py); its HEARTBEATs
-    keep a simulator with a 0.5 s silence timeout running meanwhile."""
+    keep a simulator with a 0.5 s silence timeout running meanwhile (for 1.5 s of wall time:
+    the simulator's timeout is on its wall clock)."""
     from companion.app import Companion
     from companion.mavlink.params_protocol import ParamStore
-    from mavlink_support import free_udp_port
+    speedup = 50
     proc, port = _sitl(procs, scenario=None, sets=["estimator=truth"], timeout_s=0.5)
     store = ParamStore(Params(estimator="truth"), None)
     hw = HilHardware(store.params, ("127.0.0.1", port))
-    app = Companion(store, hw, f"udpin:127.0.0.1:{free_udp_port()}", speedup=50)
+    app = Companion(store, hw, udp_link, speedup=speedup)
     try:
         app.run(duration_s=1.5)
         assert hw.now() == 0.0 and proc.poll() is None  # 1.5 s of wall time, none simulated
@@ -209,24 +235,28 @@ def test_an_idle_companion_faster_than_real_time_holds_time_and_keeps_the_simula
         assert sn.dp_pa > sn.dp_min_pa > 0.0 and sn.fan_cmd_rpm > 0.0
         app.hold_time_while_idle = False
         app._stop = False
-        app.run(duration_s=0.2)
-        assert hw.now() > 0.5  # at 50 ticks a period, time runs when asked to
+        app.tick_wall.clear()
+        app.run(duration_s=0.2, record_ticks=True)
+        periods = len(app.tick_wall)
+        assert periods >= 1 and not hw.lost
+        # time runs when asked to: 50 ticks (of one control period each) a wall period
+        assert hw.now() == pytest.approx(periods * speedup / app.params.ctrl_rate_hz, abs=1e-6)
     finally:
         app.close()
         hw.close()
     assert proc.wait(10) == 0
 
 
-def test_an_idle_companion_holding_time_still_notices_a_dead_simulator(procs):
+@pytest.mark.process
+def test_an_idle_companion_holding_time_still_notices_a_dead_simulator(procs, udp_link):
     """The keepalive finds the simulator gone after lost_after_s: health FAILED, and the
     estimator failsafe, which needs time to persist, lets time run (the lost steps) to HOLD."""
     from companion.app import Companion
     from companion.mavlink.params_protocol import ParamStore
-    from mavlink_support import free_udp_port
     proc, port = _sitl(procs, scenario=None, sets=["estimator=truth"])
     store = ParamStore(Params(estimator="truth"), None)
     hw = HilHardware(store.params, ("127.0.0.1", port), lost_after_s=0.3)
-    app = Companion(store, hw, f"udpin:127.0.0.1:{free_udp_port()}", speedup=50)
+    app = Companion(store, hw, udp_link, speedup=50)
     try:
         app.run(duration_s=0.3)
         assert hw.now() == 0.0 and not hw.lost
@@ -245,22 +275,19 @@ def test_an_idle_companion_holding_time_still_notices_a_dead_simulator(procs):
         hw.close()
 
 
-def test_gcs_failsafe_acts_while_an_idle_companion_holds_time_still():
+def test_gcs_failsafe_acts_while_an_idle_companion_holds_time_still(make_companion, manual_clock):
     """Armed in HOLD (idle) at speedup > 1, a lost ground station still triggers its failsafe
-    (it runs on the wall clock); its HOLD needs no simulated time, so time stays held (a
-    run stays repeatable however long the ground station is gone)."""
-    from mavlink_support import free_udp_port
-    from sitl.companion_sim import build_companion
-    app = build_companion(Params(estimator="truth", fs_gcs_timeout_s=0.5), f"udpin:127.0.0.1:{free_udp_port()}",
-                          speedup=10)
-    try:
+    (it runs on the wall clock, here an injected one the loop's waits advance); its HOLD needs
+    no simulated time, so time stays held (a run stays repeatable however long the ground
+    station is gone)."""
+    p = Params(estimator="truth", fs_gcs_timeout_s=0.5)
+    for run_s, fires in ((0.4, False), (0.9, True)):  # each run ends in the safe state: a new one
+        app = manual_clock.drive(make_companion(p, speedup=10, wall_clock=manual_clock))
         assert app.arm(True, False) is None and app.idle
-        app.vehicle.gcs_last_heartbeat = time.monotonic()  # a ground station was there, then went
-        app.run(duration_s=0.9)
-        assert "gcs" in [f.name for f in app.failsafes.active]
+        app.vehicle.gcs_last_heartbeat = manual_clock()  # a ground station was there, then went
+        app.run(duration_s=run_s)
+        assert ("gcs" in [f.name for f in app.failsafes.active]) is fires, run_s
         assert app.mode.name == "HOLD" and app.hw.now() == 0.0
-    finally:
-        app.close()
 
 
 def _mission_job(log, seed=4):
@@ -284,6 +311,8 @@ def _relative(msgs):
     return out
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_mission_job_end_to_end_and_repeatable(tmp_path):
     """sitl + companion processes, a shipped .plan uploaded over MAVLink, flown to completion;
     twice with the same seed: the same logs (the companion holds simulated time still while it

@@ -4,7 +4,7 @@ The number of each mode is ArduPilot Rover's (MANUAL 0, HOLD 4, AUTO 10, RTL 11,
 so a ground station that reads the vehicle as ArduPilot Rover (MAVProxy, pymavlink's
 mode_mapping(), MAVSDK and QGC with the ArduPilot identity) shows the right name. With the
 PX4 identity the heartbeat carries PX4's main<<16 | sub<<24 instead. Both encodings are
-accepted in DO_SET_MODE and SET_MODE whatever the identity (field notes section 1):
+accepted in DO_SET_MODE and SET_MODE whatever the identity (docs/clients.md section 1):
 custom_sub_mode (p3) != 0 or a value with bits above 16 set: PX4 main/sub; otherwise a
 Rover number.
 

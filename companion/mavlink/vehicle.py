@@ -1,6 +1,6 @@
 """The MAVLink 2 vehicle endpoint on pymavlink: identity, heartbeat, dispatch.
 
-Identity (field notes section 1): sysid mav_sysid, compid 1 (MAV_COMP_ID_AUTOPILOT1),
+Identity (docs/clients.md section 1): sysid mav_sysid, compid 1 (MAV_COMP_ID_AUTOPILOT1),
 MAV_TYPE_GROUND_ROVER, autopilot ARDUPILOTMEGA or PX4 as param mav_autopilot says (the
 heartbeat's custom_mode, the integer parameter encoding and the home-item convention
 follow it; both mode encodings are accepted either way). HEARTBEAT at 1 Hz and at once
