@@ -1,10 +1,13 @@
 """Cost of the estimator per 100 Hz control tick, and its accuracy, on the test trajectories.
 
-    .venv/bin/python bench/bench_ekf.py [--seconds 60]
+    .venv/bin/python bench/bench_ekf.py [--seconds 60] [--filterpy]
 
-Kinematic truth (no slip, no sideslip: KINEMATIC_EST). Prints microseconds per tick (update() of what arrived + predict() + estimate()), the
-cost of a bare filterpy-style predict and of each update kind, the worst tick, and
-position/heading RMSE and pose NEES at the defaults (full sensor models).
+Kinematic truth (no slip, no sideslip: KINEMATIC_EST). Prints microseconds per tick
+(update() of what arrived + predict() + estimate()), the cost of a predict and of each update
+kind, the worst tick, and position/heading RMSE and pose NEES at the defaults (full sensor
+models). --filterpy adds filterpy's own calls against the estimator's where it does not use
+them (estimator/filter.py, process.py, output.py say why): time a call (timeit, best of 7)
+and the difference they make to x, P or Q.
 """
 
 from __future__ import annotations
@@ -14,18 +17,22 @@ import math
 import os
 import sys
 import time
+import timeit
 
 import numpy as np
+from filterpy.common import Q_continuous_white_noise
+from filterpy.kalman import ExtendedKalmanFilter
+from filterpy.kalman import predict as kf_predict
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from companion.messages import (EncoderMeasurement, ImuMeasurement, PressureMeasurement,  # noqa: E402
                                 StateEstimate, UwbMeasurement)
-from estimator.ekf import Estimator, wrap  # noqa: E402
+from estimator.ekf import IPSI, IW, IX, IY, IYB, NX, Estimator, f_state, jacobian_f, wrap  # noqa: E402
+from estimator.process import process_noise, vy_variance  # noqa: E402
 from sitl.sensors import SensorSuite  # noqa: E402
 from test_ekf import KINEMATIC_EST, truth_at  # noqa: E402
-from estimator.ekf import NX, f_state, jacobian_f  # noqa: E402
 
 
 def per_tick(kind: str, seconds: float, seed: int = 0) -> dict:
@@ -61,7 +68,7 @@ def per_tick(kind: str, seconds: float, seed: int = 0) -> dict:
 
 def micro(reps: int = 20000) -> dict:
     e = Estimator(None, StateEstimate(0.0, 0.0, 0.0, 0.3, 0.05, 0.1), ekf_delay_s=0.0)
-    e._set_q(0.01)
+    e.ekf.Q = process_noise(e.p, 0.01, vy_variance(e.p, e.ekf.x[IW]))
     out = {}
     t0 = time.perf_counter()
     for _ in range(reps):
@@ -73,7 +80,7 @@ def micro(reps: int = 20000) -> dict:
     for name, fn in (("  jacobian_f (with sideslip model)", lambda: jacobian_f(x, 0.01, 4.0, 5.0, ss, 60.0)),
                      ("  f_state (with sideslip model)", lambda: f_state(x, 0.01, 4.0, 5.0, ss, 60.0)),
                      ("  F P F^T + Q (numpy 9x9)", lambda: F @ P @ F.T + Q),
-                     ("  _set_q", lambda: e._set_q(0.01))):
+                     ("  process_noise", lambda: process_noise(e.p, 0.01, vy_variance(e.p, x[IW])))):
         F = jacobian_f(x, 0.01, 4.0, 5.0, ss, 60.0)
         t0 = time.perf_counter()
         for _ in range(reps):
@@ -82,12 +89,12 @@ def micro(reps: int = 20000) -> dict:
     imu = ImuMeasurement(0.0, 0.3, 0.1, 9.81 * math.sin(0.3), 9.81 * math.cos(0.3), 0.0)
     enc = EncoderMeasurement(0.0, 2.0, 2.1)
     uwb = UwbMeasurement(0.0, 0.0, 0.0)
-    for name, m, fn in (("IMU update (gyro + yaw + gravity)", imu, e._fuse_imu),
-                        ("encoder update", enc, e._fuse_enc), ("UWB update (2-D, gated)", uwb, e._fuse_uwb)):
+    for name, m in (("IMU update (gyro + yaw + gravity)", imu), ("encoder update", enc),
+                    ("UWB update (2-D, gated)", uwb)):
         e.reset(StateEstimate(0.0, 0.0, 0.0, 0.3, 0.05, 0.1))
         t0 = time.perf_counter()
         for _ in range(reps):
-            fn(m)
+            e._fuse(m)
         out[name] = (time.perf_counter() - t0) / reps
     e.reset(StateEstimate(0.0, 0.0, 0.0, 0.3, 0.05, 0.1))
     for k in range(20):
@@ -99,10 +106,118 @@ def micro(reps: int = 20000) -> dict:
     return out
 
 
+def _best_us(fn, n: int = 5000) -> float:
+    return min(timeit.repeat(fn, number=n, repeat=7)) / n * 1e6
+
+
+def _converged() -> Estimator:
+    """An estimator after 2 s of IMU and UWB fusion (a correlated P), sideslip model on."""
+    e = Estimator(None, StateEstimate(0.0, 0.0, 0.0, 0.3, 0.05, 0.1), ekf_delay_s=0.0)
+    e.update(PressureMeasurement(0.0, 3000.0))
+    e.predict(0.0)
+    for k in range(1, 200):
+        e.update(ImuMeasurement(k * 0.01, 0.3 + 0.001 * k, 0.1, 9.81 * math.sin(0.3), 9.81 * math.cos(0.3), 0.0))
+        if k % 10 == 0:
+            e.update(UwbMeasurement(k * 0.01, 0.005 * k, 0.001 * k))
+        e.predict(k * 0.01)
+    return e
+
+
+def _filterpy_updates(e: Estimator) -> dict:
+    """The gated 2-D and scalar updates: ours (fuse_vector, fuse_scalar) against filterpy's
+    ExtendedKalmanFilter.update with the same gate computed before it."""
+    ekf = e.ekf
+    x0, P0 = ekf.x.copy(), ekf.P.copy()
+    eye = np.eye(NX)
+    h_pos, h_yaw = eye[:2].copy(), eye[IPSI] + eye[IYB]
+    R2, r1 = np.diag([0.05 ** 2, 0.05 ** 2]), math.radians(0.3) ** 2
+    z_pos, yaw = np.array([x0[IX] + 0.03, x0[IY] - 0.02]), x0[IPSI] + x0[IYB] + 0.004
+
+    def restore():
+        ekf.x, ekf.P = x0.copy(), P0.copy()
+
+    def finish():  # what fuse_* do after the update
+        ekf.P = 0.5 * (ekf.P + ekf.P.T)
+        ekf.x[IPSI] = wrap(ekf.x[IPSI])
+
+    def ours_vec():
+        restore()
+        ekf.fuse_vector(h_pos, z_pos - ekf.x[:2], R2, e.p.ekf_uwb_gate_chi2)
+
+    def fp_vec():
+        restore()
+        S, y = h_pos @ ekf.P @ h_pos.T + R2, z_pos - ekf.x[:2]
+        if float(y @ np.linalg.solve(S, y)) <= e.p.ekf_uwb_gate_chi2:
+            ExtendedKalmanFilter.update(ekf, z_pos, lambda x: h_pos, lambda x: x[:2], R2)
+            finish()
+
+    def ours_sc():
+        restore()
+        ekf.fuse_scalar(h_yaw, wrap(yaw - ekf.x[IPSI] - ekf.x[IYB]), r1, e.p.ekf_yaw_gate_chi2)
+
+    def fp_sc():
+        restore()
+        s, y = float(h_yaw @ ekf.P @ h_yaw) + r1, wrap(yaw - ekf.x[IPSI] - ekf.x[IYB])
+        if y * y / s <= e.p.ekf_yaw_gate_chi2:
+            ExtendedKalmanFilter.update(ekf, np.array([yaw]), lambda x: h_yaw.reshape(1, NX),
+                                        lambda x: np.array([x[IPSI] + x[IYB]]), np.array([[r1]]),
+                                        residual=lambda a, b: np.array([wrap(a[0] - b[0])]))
+            finish()
+
+    def lean_pred():  # filterpy's predict without its x_prior, P_prior copies
+        restore()
+        ekf.predict_x(0.01)
+        ekf.P = ekf.F @ ekf.P @ ekf.F.T + ekf.Q
+
+    def fp_pred():
+        restore()
+        ekf.predict(0.01)
+
+    base = _best_us(restore)
+    out = {}
+    for name, a, b in (("2-D UWB position update (gated)", ours_vec, fp_vec),
+                       ("scalar IMU-yaw update (gated, wrapped)", ours_sc, fp_sc),
+                       ("predict (lean / filterpy's, used)", lean_pred, fp_pred)):
+        a()
+        xa, Pa = ekf.x.copy(), ekf.P.copy()
+        b()
+        out[name] = (_best_us(a) - base, _best_us(b) - base, max(np.abs(xa - ekf.x).max(), np.abs(Pa - ekf.P).max()))
+    restore()
+    return out
+
+
+def filterpy_vs_ours() -> dict:
+    """name -> (ours us, filterpy us, max |difference| in x and P, or Q)."""
+    e = _converged()
+    out = _filterpy_updates(e)
+    p, ekf = e.p, e.ekf
+    F, P, Q, x = ekf.F.copy(), ekf.P.copy(), ekf.Q.copy(), ekf.x.copy()
+    out["output covariance F P F^T + Q / kalman.predict"] = (
+        _best_us(lambda: F @ P @ F.T + Q), _best_us(lambda: kf_predict(x, P, F, Q)),
+        np.abs(F @ P @ F.T + Q - kf_predict(x, P, F, Q)[1]).max())
+
+    def q_ours():
+        return process_noise(p, 0.01, 1e-6)
+
+    def q_fp():
+        Qf = process_noise(p, 0.01, 1e-6)
+        Qf[np.ix_([IPSI, IW], [IPSI, IW])] = Q_continuous_white_noise(2, 0.01, p.ekf_q_yaw_acc_rps2 ** 2)
+        Qf[IPSI, IPSI] += p.ekf_q_psi_rad_rts ** 2 * 0.01
+        return Qf
+
+    out["Q (process_noise / Q_continuous_white_noise)"] = (_best_us(q_ours), _best_us(q_fp),
+                                                           np.abs(q_ours() - q_fp()).max())
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--filterpy", action="store_true", help="also time filterpy's calls against ours")
     a = ap.parse_args()
+    if a.filterpy:
+        for name, (ours, fp, diff) in filterpy_vs_ours().items():
+            print(f"{name:48s} ours {ours:6.1f} us  filterpy {fp:6.1f} us  max |diff| {diff:.1e}")
     mic = micro()
     for name, dt in mic.items():
         print(f"{name:40s} {dt * 1e6:7.1f} us")

@@ -1,4 +1,6 @@
-"""The estimator: Jacobians, gating, blackout and health, delayed fusion, consistency, accuracy.
+"""The estimator: the process model, each aiding source, the delay buffer and output
+predictor, the monitors; then end to end: gating, blackout and health, delayed fusion,
+consistency, accuracy.
 
 Trajectories are generated kinematically here (straight line at 0.055 m/s, circle of
 R = 0.375 m at 0.075 m/s), passed through sitl.sensors.SensorSuite and fed to the
@@ -15,9 +17,12 @@ from scipy.stats import chi2
 from companion.messages import (EncoderMeasurement, Health, ImuMeasurement, PressureMeasurement,
                                 StateEstimate, UwbMeasurement)
 from companion.params import Params
+from estimator.aid_sources.gravity import heading_from_specific_force
 from estimator.ekf import (IB, IPSI, IS, IV, IVY, IW, IX, IY, IYB, NX, Estimator, SideslipModel,
                            f_state, h_uwb_vel, jacobian_f, jacobian_uwb_vel, wrap)
-from sitl.sensors import SensorSuite
+from estimator.horizon import DelayBuffer
+from estimator.monitors import health
+from sitl.sensors import Fault, SensorSuite
 
 R_SPROCKET, TREAD = 0.027, 0.3
 
@@ -103,7 +108,7 @@ def rmse_psi_deg(err, k0=0):
     return math.degrees(math.sqrt(np.mean(err[k0:, 2] ** 2)))
 
 
-# --- Jacobians ---------------------------------------------------------------------------
+# --- process model and filter core -------------------------------------------------------
 def numjac(fun, x, eps=1e-6):
     f0 = fun(x)
     J = np.zeros((len(f0), len(x)))
@@ -162,6 +167,108 @@ def test_filterpy_predict_uses_nonlinear_model():
     args = (0.01, e.p.ekf_vy_tau_s, e.p.ekf_slip_tau_s, e.ss, e.p.ekf_yaw_bias_tau_s)
     assert np.allclose(e.ekf.x, f_state(x0, *args))
     assert np.allclose(e.ekf.F, jacobian_f(x0, *args))
+    # filterpy's own predict ran: it keeps the prior
+    assert np.array_equal(e.ekf.x_prior, e.ekf.x) and np.array_equal(e.ekf.P_prior, e.ekf.P)
+
+
+def converged(**over):
+    """An estimator with no delay, at rest at the origin heading 0, after 2 s of UWB, IMU and
+    encoders that agree with that."""
+    e = Estimator(None, StateEstimate(0.0, 0.0, 0.0, 0.0, 0.0, 0.0), ekf_delay_s=0.0, **over)
+    g = e.p.g * math.cos(math.radians(e.p.gamma_deg))
+    for k in range(1, 201):
+        t = k * 0.01
+        e.update(ImuMeasurement(t, 0.0, 0.0, 0.0, g, 0.0))
+        if k % 2 == 0:
+            e.update(EncoderMeasurement(t, 0.0, 0.0))
+        if k % 10 == 0:
+            e.update(UwbMeasurement(t, 0.0, 0.0))
+        e.predict(t)
+    return e
+
+
+# --- aiding sources: UWB ----------------------------------------------------------------------
+def test_uwb_position_reset_after_rejection_timeout():
+    """A UWB that jumps by 1 m is gated out, until every sample has been rejected for
+    ekf_uwb_reset_s: then the position is reset to it, with the measurement's variance."""
+    e = converged()
+    st, p = e.stats, e.p
+    n_fused = st["uwb_fused"]
+    t0 = e.t_h
+    k = 0
+    while st["uwb_resets"] == 0:
+        k += 1
+        e.update(UwbMeasurement(t0 + 0.1 * k, 1.0, 0.0))
+        e.predict(t0 + 0.1 * k)
+        assert k < 100
+    assert st["uwb_fused"] == n_fused and st["uwb_rejected"] == k
+    assert p.ekf_uwb_reset_s - 1e-9 <= 0.1 * (k - 1) <= p.ekf_uwb_reset_s + 0.1 + 1e-9  # the first one past it
+    assert e.x[IX] == 1.0 and e.x[IY] == 0.0
+    r = max(p.ekf_uwb_sigma_m, p.ekf_uwb_sigma_floor_m) ** 2
+    assert e.ekf.P[IX, IX] == r and e.ekf.P[IX, IY] == 0.0 and e.ekf.P[IX, IPSI] == 0.0
+    e.update(UwbMeasurement(t0 + 0.1 * k + 0.1, 1.0, 0.0))  # and fused again from there
+    e.predict(t0 + 0.1 * k + 0.1)
+    assert st["uwb_fused"] == n_fused + 1
+
+
+def test_uwb_device_sigma_and_velocity():
+    """A device sigma above ekf_uwb_sigma_m widens R; the tag's velocity is fused only with
+    ekf_uwb_use_vel and when the record has one."""
+    for use_vel, vel, fused in ((0, 0.05, 0), (1, float("nan"), 0), (1, 0.05, 1)):
+        e = converged(ekf_uwb_use_vel=use_vel)
+        e.update(UwbMeasurement(e.t_h + 0.01, 0.0, 0.0, vel, 0.0))
+        e.predict(e.t_h + 0.01)
+        assert e.stats["uwb_vel_fused"] == fused
+        if fused:
+            assert e.x[IV] > 0.0
+    a, b = converged(), converged()
+    a.update(UwbMeasurement(a.t_h + 0.01, 0.02, 0.0))
+    b.update(UwbMeasurement(b.t_h + 0.01, 0.02, 0.0, sigma_m=0.5))
+    for e in (a, b):
+        e.predict(e.t_h + 0.01)
+    assert 0.0 < b.x[IX] < a.x[IX]
+
+
+# --- aiding sources: IMU gyro and yaw, gravity ---------------------------------------------
+def test_imu_yaw_skipped_when_nan_gyro_always_fused():
+    e = converged()
+    st = dict(e.stats)
+    g = e.p.g * math.cos(math.radians(e.p.gamma_deg))
+    e.update(ImuMeasurement(e.t_h + 0.01, float("nan"), 0.0, 0.0, g, 0.0))
+    e.predict(e.t_h + 0.01)
+    assert e.stats["gyro_fused"] == st["gyro_fused"] + 1
+    assert e.stats["yaw_fused"] == st["yaw_fused"] and e.stats["yaw_rejected"] == st["yaw_rejected"]
+    assert e.stats["acc_fused"] == st["acc_fused"] + 1
+
+
+def test_gravity_heading_skips_samples_off_the_gravity_magnitude():
+    e = converged()
+    n = e.stats["acc_skipped"]
+    g = e.p.g * math.cos(math.radians(e.p.gamma_deg))
+    e.update(ImuMeasurement(e.t_h + 0.01, 0.0, 0.0, 0.0, g * (1.0 + 2.0 * e.p.ekf_acc_mag_tol), 0.0))
+    e.predict(e.t_h + 0.01)
+    assert e.stats["acc_skipped"] == n + 1
+    # the heading from gravity (centripetal part removed) is the truth's
+    psi, v, w = 0.7, 0.05, 0.2
+    assert heading_from_specific_force(g * math.sin(psi), g * math.cos(psi) + v * w, v, w) == pytest.approx(psi)
+
+
+def test_gyro_bias_step_is_caught_and_reset():
+    """A 0.05 rad/s step in the gyro bias: the gyro check flags it ('gyro'), resets the bias,
+    and clears once a window passes."""
+    t, _, health_, _, e = simulate("line", seed=16, T=12.0, faults=(Fault("gyro_bias_step", 5.0, value=0.05),))
+    assert e.stats["gyro_faults"] >= 1
+    assert np.any(health_[t > 5.0] == Health.DEGRADED) and health_[-1] == Health.OK
+    assert not e.gyro_fault
+
+
+# --- aiding sources: encoders, pressure gauge ---------------------------------------------
+def test_track_ratio_is_the_slip_prior_plus_the_state():
+    e = Estimator(None, (0.0, 0.0, 0.0), ekf_slip_mean=0.03, ekf_slip_sin=0.08, gamma_deg=30.0)
+    x = np.zeros(NX)
+    x[IPSI], x[IS] = 0.4, 0.01
+    want = 1.0 + 0.03 + 0.08 * math.cos(math.radians(30.0)) * math.sin(0.4) + 0.01
+    assert e.track_ratio(x) == pytest.approx(want, rel=1e-15)
 
 
 # --- repeatability, reset, bookkeeping ------------------------------------------------------
@@ -188,6 +295,22 @@ def test_reset_and_api():
     assert e.last_dp_pa == 2000.0
     with pytest.raises(TypeError):
         e.update("not a measurement")
+
+
+def test_pressure_feeds_the_sideslip_model_and_a_freeze_degrades():
+    e = Estimator(None, (0.0, 0.0, 0.0), ekf_delay_s=0.0)
+    assert e.ss.c == 0.0  # no gauge yet: no modelled sideslip
+    e.update(PressureMeasurement(0.0, 3000.0))
+    e.predict(0.0)
+    c = e.ss.c
+    assert c > 0.0 and e.last_dp_pa == 3000.0 and e.last_dp_t_s == 0.0
+    e.update(PressureMeasurement(0.02, 4000.0))  # more suction, more normal force
+    e.predict(0.02)
+    assert 0.0 < e.ss.c < c
+    for k in range(2, e.p.ekf_baro_freeze_n + 2):
+        e.update(PressureMeasurement(k * 0.02, 4000.0))
+        e.predict(k * 0.02)
+    assert e.baro_frozen and "baro" in e.health()[1]
 
 
 def test_pressure_freeze_flag():
@@ -238,6 +361,52 @@ def test_late_measurement_fused_at_horizon_or_dropped():
     assert e.stats["late"] == 1
     e.update(UwbMeasurement(0.2, 0.01, 0.0))
     assert e.stats["dropped_late"] == 1
+
+
+# --- delay buffer, output predictor, monitors ---------------------------------------------
+def test_delay_buffer_orders_by_stamp_and_drops_the_oldest():
+    b = DelayBuffer(3)
+    assert not b.push(0.3, "c") and not b.push(0.1, "a") and not b.push(0.3, "d")
+    assert b.push(0.2, "b")  # four: the oldest (a) goes
+    assert [m for *_, m in b.items] == ["b", "c", "d"]
+    assert [m for *_, m in b.take_due(0.3)] == ["b", "c", "d"] and len(b) == 0
+    b.push(0.5, "e")
+    assert b.take_due(0.4) == [] and len(b) == 1
+
+
+def test_output_without_lag_is_the_horizon():
+    e = converged()
+    o = e.estimate()
+    th, x, P = e.horizon()
+    assert o.t_s == th and (o.x_m, o.y_m, o.psi_rad, o.v_mps, o.psi_dot_rps) == tuple(x[:5])
+    assert np.array_equal(e.covariance, P)
+
+
+def test_output_predictor_integrates_the_buffered_gyro():
+    """With a delay, the estimate is the horizon state carried through the buffered gyro
+    samples: the heading moves by (gyro - bias) over the lag."""
+    e = Estimator(None, (0.0, 0.0, 0.0), ekf_delay_s=0.1)
+    g = e.p.g
+    for k in range(1, 21):
+        e.update(ImuMeasurement(k * 0.01, 0.0, 0.2, 0.0, g, 0.0))
+    e.predict(0.2)
+    th, x, _ = e.horizon()
+    o = e.estimate()
+    assert th == pytest.approx(0.1)
+    assert o.psi_rad - x[IPSI] == pytest.approx((0.2 - x[IB]) * 0.1, rel=0.02)
+    assert e.covariance[IPSI, IPSI] > 0.0
+
+
+def test_health_verdicts():
+    p = Params()
+    P = np.eye(NX) * 1e-4
+    fresh = (("uwb", 1.0, 1.0), ("imu", 1.0, 0.2), ("enc", 1.0, 0.2))
+    assert health(p, 1.0, P, fresh, 1.0, False, False) == (Health.OK, ())
+    stale = (("uwb", 0.0, 1.0), ("imu", 1.4, 0.2), ("enc", 0.5, 0.2))
+    assert health(p, 1.5, P, stale, 9.0, True, True) == (Health.DEGRADED, ("uwb", "enc", "heading", "gyro", "baro"))
+    Pbig = P.copy()
+    Pbig[IX, IX] = 1.0
+    assert health(p, 1.0, Pbig, fresh, 1.0, False, False) == (Health.FAILED, ("covariance",))
 
 
 # --- gating ----------------------------------------------------------------------------
@@ -301,6 +470,7 @@ def test_imu_timeout_degrades_and_long_uwb_loss_fails():
 
 
 # --- delayed measurements -----------------------------------------------------------------
+@pytest.mark.slow
 def test_delay_compensation_beats_fusing_as_current():
     """UWB arrives 50-100 ms after its stamp. The delayed-horizon filter fuses it at its
     time; a filter with no horizon (ekf_delay_s = 0) fuses it as if current."""
@@ -325,6 +495,7 @@ MATCHED_EST = dict(ekf_enc_slip_frac=0.0, ekf_enc_sigma_mps=0.001, ekf_q_accel_m
                    ekf_q_psi_rad_rts=5e-4, ekf_acc_sigma_mps2=0.02, ekf_yaw_sigma_rad=math.radians(0.2))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["line", "circle"])
 def test_nees_within_chi2_band(kind):
     runs, n = 8, 3
@@ -335,6 +506,7 @@ def test_nees_within_chi2_band(kind):
     assert lo <= mean <= hi, (mean, lo, hi, per_run)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["line", "circle"])
 def test_nees_within_chi2_band_at_defaults_with_full_sensor_models(kind):
     """The defaults against everything the sensors do, biases and outliers included."""
@@ -345,6 +517,7 @@ def test_nees_within_chi2_band_at_defaults_with_full_sensor_models(kind):
     assert lo <= mean <= hi, (mean, lo, hi, per_run)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind,s0", [("line", 0.0), ("circle", 0.0), ("circle", -0.07)])
 def test_accuracy_with_default_parameters(kind, s0):
     """Full sensor models (5 cm UWB with 2% outliers and 50-100 ms delay, IMU yaw with a

@@ -1,0 +1,93 @@
+"""The filter core: filterpy's ExtendedKalmanFilter with the unicycle process model, and
+the gated Joseph-form measurement update every aiding source fuses through.
+
+Prediction is filterpy's own ``ExtendedKalmanFilter.predict``: ``predict_x`` (the hook
+filterpy provides for a nonlinear model) sets F at the prior state and moves x through f;
+filterpy then forms P = F P F^T + Q and keeps x_prior, P_prior. The step dt goes in as u.
+Same numbers to the bit as the product written out; the two prior copies cost about 1 us a
+step (~1% of a 100 Hz tick, 1.3 steps a tick on the paper scenarios).
+
+The update is not filterpy's ``ExtendedKalmanFilter.update(z, HJacobian, Hx, R,
+residual=...)``, deliberately:
+- every measurement is gated on its innovation before it is fused, which needs S = H P H^T
+  + R first; filterpy has no gate, so S would be formed twice;
+- filterpy inverts S with scipy.linalg.inv and copies z (deepcopy), x and P (x_post,
+  P_post) on every call, where the measurements here are scalars (the inverse a division)
+  or 2-D (a closed-form 2x2 inverse);
+- filterpy's gain rounds differently (K = P H^T inv(S), K R K^T), so the estimates would
+  move: by 1e-20 in P after one update, then along the trajectory.
+Measured with ``.venv/bin/python bench/bench_ekf.py --filterpy`` (timeit, best of 7 x 5000,
+on a P after 2 s of fusion; filterpy's call with the same gate computed before it):
+  2-D UWB position update      ours 24-28 us, filterpy 60-63 us
+  scalar IMU-yaw update        ours 19-21 us, filterpy 40-44 us (wrapped residual)
+There are three scalar updates per 100 Hz IMU sample and one per 50 Hz encoder sample:
+with every update routed through filterpy's (same gates), a replay of nine recorded runs
+(15 500 ticks, the paper scenarios among them) took 12.8 s against 10.5 s, and its
+estimates moved by up to 2e-15 (health and counts unchanged).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from estimator.process import IPSI, NX, f_state, jacobian_f, wrap
+from estimator.sideslip import SideslipModel
+
+_E = np.eye(NX)
+
+
+class UnicycleEKF(ExtendedKalmanFilter):
+    """filterpy's EKF with the nonlinear unicycle prediction (predict_x overridden, F
+    analytic) and a lean gated Joseph-form update for the scalar and 2-D measurements."""
+
+    def __init__(self, vy_tau_s: float = 10.0, slip_tau_s: float = 5.0,
+                 ss: SideslipModel | None = None, yb_tau_s: float = 60.0) -> None:
+        super().__init__(dim_x=NX, dim_z=2)
+        self.vy_tau_s = vy_tau_s
+        self.slip_tau_s = slip_tau_s
+        self.yb_tau_s = yb_tau_s
+        self.ss = ss
+
+    def predict_x(self, u: float = 0.0) -> None:
+        """u is the step dt. Sets F at the prior state, then moves x through f."""
+        self.F = jacobian_f(self.x, u, self.vy_tau_s, self.slip_tau_s, self.ss, self.yb_tau_s)
+        self.x = f_state(self.x, u, self.vy_tau_s, self.slip_tau_s, self.ss, self.yb_tau_s)
+        self.x[IPSI] = wrap(self.x[IPSI])
+
+    def fuse_scalar(self, h: np.ndarray, innov: float, r: float, gate: float) -> tuple[bool, float]:
+        """Fuse one scalar measurement with row h, innovation z - h(x), variance r.
+        Returns (accepted, normalised squared innovation)."""
+        P = self.P
+        pht = P @ h
+        s = float(h @ pht) + r
+        d2 = innov * innov / s
+        if d2 > gate:
+            return False, d2
+        k = pht / s
+        ikh = _E - np.outer(k, h)
+        self.P = ikh @ P @ ikh.T + r * np.outer(k, k)
+        self.P = 0.5 * (self.P + self.P.T)
+        self.x = self.x + k * innov
+        self.x[IPSI] = wrap(self.x[IPSI])
+        return True, d2
+
+    def fuse_vector(self, H: np.ndarray, innov: np.ndarray, R: np.ndarray, gate: float) -> tuple[bool, float]:
+        """Fuse a 2-D measurement (Joseph form). Returns (accepted, Mahalanobis d^2)."""
+        P = self.P
+        pht = P @ H.T
+        S = H @ pht + R
+        a, b, c, d = S[0, 0], S[0, 1], S[1, 0], S[1, 1]
+        det = a * d - b * c
+        Si = np.array([[d, -b], [-c, a]]) / det
+        d2 = float(innov @ Si @ innov)
+        if d2 > gate:
+            return False, d2
+        K = pht @ Si
+        ikh = _E - K @ H
+        self.P = ikh @ P @ ikh.T + K @ R @ K.T
+        self.P = 0.5 * (self.P + self.P.T)
+        self.x = self.x + K @ innov
+        self.x[IPSI] = wrap(self.x[IPSI])
+        self.y, self.S, self.SI, self.K = innov, S, Si, K
+        return True, d2

@@ -1,0 +1,140 @@
+"""The process model: the state layout, x' = f(x, dt), its Jacobian F and the process noise Q.
+
+State x = [X, Y, psi, v, psi_dot, b_g, vy, slip, b_yaw] (NX = 9): wall-frame position (m),
+heading (rad, X to body x, CCW), forward ground speed (m/s), yaw rate (rad/s), gyro bias
+(rad/s), lateral speed beyond the sideslip model (m/s), track slip beyond its prior (-) and
+the IMU yaw's slow error (rad).
+
+Why these states (measured in closed loop against sitl/plant.py, where FLCT manoeuvres far
+harder than a kinematic test): the encoders read the track speed, 3-20% above the ground
+speed and varying with heading, which without a slip state biases the position along track;
+a skid turn moves sideways (vy) well beyond white noise; the IMU yaw's slow error, fused as
+white noise, pulls the heading wherever gravity is weighted down.
+
+- slip: the encoders read z = (1 + i) v, i = ekf_slip_mean + ekf_slip_sin cos(gamma) sin(psi)
+  + slip (Wong's law: slip grows with the traction, gravity along the track in the sin term;
+  the plant gives i ~ 0.03 + 0.08 sin(psi) in a turn, ~0.005 on the line), the state a
+  Gauss-Markov process (ekf_slip_sigma, ekf_slip_tau_s). Observable from UWB while moving.
+- vy: a skid-steered track turns about a shifted centre, vy = s0 psi_dot. SideslipModel
+  (estimator/sideslip.py) gives s0 from the friction balance at the gauge's pressure; the
+  state is the rest, Gauss-Markov with a variance that grows with the turn
+  (ekf_vy_sigma_mps floor, plus ekf_vy_s0_sigma_m x psi_dot): an error in s0 matters only
+  while turning.
+- b_yaw: the IMU yaw = psi + b_yaw + white noise (ekf_yaw_bias_sigma_rad, _tau_s).
+
+Process model (unicycle, constant speed and turn rate between steps, mid-point heading)
+    vy_t = vy + vy_model(psi, v, psi_dot),  psi_m = psi + psi_dot dt / 2
+    X' = X + (v cos(psi_m) - vy_t sin(psi_m)) dt,  Y' = Y + (v sin(psi_m) + vy_t cos(psi_m)) dt
+    psi' = psi + psi_dot dt, v' = v, psi_dot' = psi_dot, b_g' = b_g,
+    vy' = a vy, slip' = a_s slip, b_yaw' = a_y b_yaw   (a = exp(-dt / tau) each)
+driven by white forward and yaw accelerations (ekf_q_accel_mps2, ekf_q_yaw_acc_rps2),
+a random walk of the bias (ekf_q_gyro_bias_rps_rts), a heading random walk for the
+heading references' slow errors not carried as states (accelerometer bias: 2 mg is 0.12 deg;
+ekf_q_psi_rad_rts) and a small position noise (ekf_q_pos_mps).
+F = df/dx is analytic (``jacobian_f``, tested against finite differences).
+
+Q is built entry by entry here rather than with filterpy.common.Q_continuous_white_noise:
+that gives the same (psi, psi_dot) block (to the last bit at 99% of step lengths, 1 ulp
+off at the rest: it multiplies in another order), but costs 65-95 us a call against 1-2.5
+us for the whole Q (``bench/bench_ekf.py --filterpy``), and Q is rebuilt before every fused
+measurement, 2-3 times a 100 Hz tick.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from estimator.sideslip import SideslipModel
+
+NX = 9
+IX, IY, IPSI, IV, IW, IB, IVY, IS, IYB = range(NX)
+_TWO_PI = 2.0 * math.pi
+
+
+def wrap(a: float) -> float:
+    """Angle to [-pi, pi)."""
+    return (a + math.pi) % _TWO_PI - math.pi
+
+
+def advance_pose(X: float, Y: float, psi: float, v: float, vy: float, w: float,
+                 dt: float) -> tuple[float, float, float]:
+    """The pose moved by (v, vy, w) over dt at the mid-step heading."""
+    pm = psi + 0.5 * w * dt
+    c, s = math.cos(pm), math.sin(pm)
+    return X + (v * c - vy * s) * dt, Y + (v * s + vy * c) * dt, psi + w * dt
+
+
+def f_state(x: np.ndarray, dt: float, vy_tau_s: float = 10.0, slip_tau_s: float = 5.0,
+            ss: SideslipModel | None = None, yb_tau_s: float = 60.0) -> np.ndarray:
+    """The process model x' = f(x, dt); ss adds the modelled sideslip to the vy state."""
+    psi, v, w, vy = x[IPSI], x[IV], x[IW], x[IVY]
+    vy_state = vy
+    if ss is not None:
+        vy = vy + ss.vy(psi, v, w)
+    pm = psi + 0.5 * w * dt
+    c, s = math.cos(pm), math.sin(pm)
+    out = x.copy()
+    out[IX] += (v * c - vy * s) * dt
+    out[IY] += (v * s + vy * c) * dt
+    out[IPSI] = psi + w * dt
+    out[IVY] = vy_state * math.exp(-dt / vy_tau_s)
+    out[IS] = x[IS] * math.exp(-dt / slip_tau_s)
+    out[IYB] = x[IYB] * math.exp(-dt / yb_tau_s)
+    return out
+
+
+def jacobian_f(x: np.ndarray, dt: float, vy_tau_s: float = 10.0, slip_tau_s: float = 5.0,
+               ss: SideslipModel | None = None, yb_tau_s: float = 60.0) -> np.ndarray:
+    """F = df/dx at x."""
+    psi, v, w, vy = x[IPSI], x[IV], x[IW], x[IVY]
+    if ss is not None:
+        vy = vy + ss.vy(psi, v, w)
+    pm = psi + 0.5 * w * dt
+    c, s = math.cos(pm), math.sin(pm)
+    dxp = -(v * s + vy * c) * dt  # dX'/dpsi_m
+    dyp = (v * c - vy * s) * dt  # dY'/dpsi_m
+    F = np.eye(NX)
+    F[IX, IPSI], F[IX, IV], F[IX, IW], F[IX, IVY] = dxp, dt * c, dxp * 0.5 * dt, -dt * s
+    F[IY, IPSI], F[IY, IV], F[IY, IW], F[IY, IVY] = dyp, dt * s, dyp * 0.5 * dt, dt * c
+    F[IPSI, IW] = dt
+    F[IVY, IVY] = math.exp(-dt / vy_tau_s)
+    F[IS, IS] = math.exp(-dt / slip_tau_s)
+    F[IYB, IYB] = math.exp(-dt / yb_tau_s)
+    if ss is not None and ss.c != 0.0:
+        g_psi, g_v, g_w = ss.grad(psi, v, w)
+        for row, k in ((IX, -dt * s), (IY, dt * c)):
+            F[row, IPSI] += k * g_psi
+            F[row, IV] += k * g_v
+            F[row, IW] += k * g_w
+    return F
+
+
+def vy_variance(p: Any, w: float) -> float:
+    """Variance the vy state is driven towards: a floor, plus the sideslip model's error
+    in s0 times the yaw rate w (vy = s0 psi_dot: an error in s0 matters only in a turn)."""
+    return p.ekf_vy_sigma_mps ** 2 + (p.ekf_vy_s0_sigma_m * w) ** 2
+
+
+def slow_state_noise(Q: np.ndarray, p: Any, dt: float, vy_var: float) -> None:
+    """Set in Q the noise over dt of the states the filter and the output predictor
+    propagate alike: the gyro bias random walk and the Gauss-Markov vy, slip and b_yaw."""
+    Q[IB, IB] = p.ekf_q_gyro_bias_rps_rts ** 2 * dt
+    Q[IVY, IVY] = vy_var * (1.0 - math.exp(-2.0 * dt / p.ekf_vy_tau_s))
+    Q[IS, IS] = p.ekf_slip_sigma ** 2 * (1.0 - math.exp(-2.0 * dt / p.ekf_slip_tau_s))
+    Q[IYB, IYB] = p.ekf_yaw_bias_sigma_rad ** 2 * (1.0 - math.exp(-2.0 * dt / p.ekf_yaw_bias_tau_s))
+
+
+def process_noise(p: Any, dt: float, vy_var: float) -> np.ndarray:
+    """Q over one prediction step of dt; vy_var from ``vy_variance``."""
+    qw2 = p.ekf_q_yaw_acc_rps2 ** 2
+    Q = np.zeros((NX, NX))
+    Q[IX, IX] = Q[IY, IY] = p.ekf_q_pos_mps ** 2 * dt
+    Q[IPSI, IPSI] = qw2 * dt ** 3 / 3.0 + p.ekf_q_psi_rad_rts ** 2 * dt
+    Q[IPSI, IW] = Q[IW, IPSI] = qw2 * dt ** 2 / 2.0
+    Q[IW, IW] = qw2 * dt
+    Q[IV, IV] = p.ekf_q_accel_mps2 ** 2 * dt
+    slow_state_noise(Q, p, dt, vy_var)
+    return Q
