@@ -1,4 +1,4 @@
-"""The SITL plant against hand calculations (paper-model.md sections 2-5).
+"""The SITL plant against hand calculations (docs/model.md sections 2-5).
 
 Every expected value here is computed from the closed-form physics in the test, not
 read back from the plant. Run with -s to see the measured numbers.
@@ -346,3 +346,24 @@ def test_no_chatter_under_random_commands(gamma_deg):
     print(f"\nrandom commands gamma={gamma_deg}: max |a| {worst:.3f} m/s^2, events {plant.events}")
     assert worst < 3.0
     assert all(math.isfinite(v) for v in plant.state)
+
+
+def test_cached_kernel_matches_its_source():
+    """numba's disk cache keys _kernel on sitl/plant_kernel.py alone, yet _kernel inlines
+    code and constants of sitl/plant_contact.py and sitl/plant_layout.py: after a change
+    there, a kernel loaded from the cache would still run the old code. Its Python source,
+    run here, calls the helpers compiled from the files as they are; both must agree to
+    rounding (fastmath reorders the compiled sums)."""
+    from sitl import plant_kernel
+
+    p = Params(gamma_deg=20.0, H=0.2)
+    compiled, source = (Plant.steady(p, 1500.0, psi=0.7) for _ in range(2))
+    args = (6.0, -3.0, 1.1 * compiled.fan_hold_rpm, 300)
+    compiled.step(*args)
+    plant_kernel._kernel.py_func(source.state, source._aux, source._out, source._pv,
+                                 source._xt, source._seal, *args, source.dt_s)
+    hint = ("the cached kernel disagrees with its source: delete "
+            "sitl/__pycache__/plant_kernel.*.nbi and .nbc")
+    np.testing.assert_allclose(source.state, compiled.state, rtol=1e-9, atol=1e-12, err_msg=hint)
+    np.testing.assert_allclose(source.out, compiled.out, rtol=1e-7, atol=1e-9, err_msg=hint)
+    assert source.events == compiled.events, hint
