@@ -2,7 +2,7 @@
 
     python bench/bench_closed_loop.py [SCENARIO ...] [--repeat N]
 
-Goal (issue 2): at least 100x real time on one core with the controllers on the true
+Goal: at least 100x real time on one core with the controllers on the true
 state. Prints the speed-up with logging on and off, on the truth and on the EKF (sensor
 models + estimator), and a split of one control tick measured by timing each part of the
 loop separately.

@@ -27,9 +27,10 @@ from filterpy.kalman import predict as kf_predict
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from companion.messages import (EncoderMeasurement, ImuMeasurement, PressureMeasurement,  # noqa: E402
+from common.messages import (EncoderMeasurement, ImuMeasurement, PressureMeasurement,  # noqa: E402
                                 StateEstimate, UwbMeasurement)
-from estimator.ekf import IPSI, IW, IX, IY, IYB, NX, Estimator, f_state, jacobian_f, wrap  # noqa: E402
+from estimator.ekf import IPSI, IW, IX, IY, IYB, NX, Estimator, f_state, jacobian_f  # noqa: E402
+from common.angles import wrap_pi  # noqa: E402
 from estimator.process import process_noise, vy_variance  # noqa: E402
 from sitl.sensors import SensorSuite  # noqa: E402
 from test_ekf import KINEMATIC_EST, truth_at  # noqa: E402
@@ -54,10 +55,10 @@ def per_tick(kind: str, seconds: float, seed: int = 0) -> dict:
         e.predict(t)
         o = e.estimate()
         cost[k] = time.perf_counter() - t0
-        err[k] = (o.x_m - tr.x_m, o.y_m - tr.y_m, wrap(o.psi_rad - tr.psi_rad))
+        err[k] = (o.x_m - tr.x_m, o.y_m - tr.y_m, wrap_pi(o.psi_rad - tr.psi_rad))
         th, xh, Ph = e.horizon()
         trh = truth_at(max(th, 0.0), kind)
-        d = np.array([xh[0] - trh.x_m, xh[1] - trh.y_m, wrap(xh[2] - trh.psi_rad)])
+        d = np.array([xh[0] - trh.x_m, xh[1] - trh.y_m, wrap_pi(xh[2] - trh.psi_rad)])
         nees[k] = d @ np.linalg.solve(Ph[:3, :3], d)
     k0 = 200
     return dict(us_mean=1e6 * cost.mean(), us_p99=1e6 * np.percentile(cost, 99), us_max=1e6 * cost.max(),
@@ -138,7 +139,7 @@ def _filterpy_updates(e: Estimator) -> dict:
 
     def finish():  # what fuse_* do after the update
         ekf.P = 0.5 * (ekf.P + ekf.P.T)
-        ekf.x[IPSI] = wrap(ekf.x[IPSI])
+        ekf.x[IPSI] = wrap_pi(ekf.x[IPSI])
 
     def ours_vec():
         restore()
@@ -153,15 +154,15 @@ def _filterpy_updates(e: Estimator) -> dict:
 
     def ours_sc():
         restore()
-        ekf.fuse_scalar(h_yaw, wrap(yaw - ekf.x[IPSI] - ekf.x[IYB]), r1, e.p.ekf_yaw_gate_chi2)
+        ekf.fuse_scalar(h_yaw, wrap_pi(yaw - ekf.x[IPSI] - ekf.x[IYB]), r1, e.p.ekf_yaw_gate_chi2)
 
     def fp_sc():
         restore()
-        s, y = float(h_yaw @ ekf.P @ h_yaw) + r1, wrap(yaw - ekf.x[IPSI] - ekf.x[IYB])
+        s, y = float(h_yaw @ ekf.P @ h_yaw) + r1, wrap_pi(yaw - ekf.x[IPSI] - ekf.x[IYB])
         if y * y / s <= e.p.ekf_yaw_gate_chi2:
             ExtendedKalmanFilter.update(ekf, np.array([yaw]), lambda x: h_yaw.reshape(1, NX),
                                         lambda x: np.array([x[IPSI] + x[IYB]]), np.array([[r1]]),
-                                        residual=lambda a, b: np.array([wrap(a[0] - b[0])]))
+                                        residual=lambda a, b: np.array([wrap_pi(a[0] - b[0])]))
             finish()
 
     def lean_pred():  # filterpy's predict without its x_prior, P_prior copies

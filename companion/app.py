@@ -31,8 +31,9 @@ from companion.mavlink.mission_protocol import STATE_ACTIVE, STATE_COMPLETE, STA
 from companion.mavlink.params_protocol import ParamStore, param_id_of
 from companion.mavlink.telemetry import VehicleSnapshot
 from companion.scheduler import Scheduler
-from companion.messages import Health, TrackCommand
-from companion.params import ESTIMATOR_SPECS, Params
+from common.messages import Health, TrackCommand
+from companion.params import Params
+from estimator.params import ESTIMATOR_SPECS
 from mission.items import MissionError, MissionItem, MissionPlan, has_home
 from mission.reference import Pose, ReferenceTrajectory
 

@@ -60,7 +60,7 @@ def build_parser(default_hardware: str = DEFAULT_HARDWARE, prog: str = "companio
                                        f"(default {default_hardware})")
     ap.add_argument("--speedup", type=int, default=1,
                     help="control ticks per period with simulated hardware; above 1, simulated time "
-                         "stands still while the vehicle is idle, so runs repeat (companion/app.py says why)")
+                         "stands still while the vehicle is idle, so runs repeat (companion/scheduler.py says why)")
     ap.add_argument("--duration", type=float, help="stop after this many seconds (wall time)")
     ap.add_argument("--log", default=None, metavar="PATH",
                     help="MCAP log of the companion's own view (default logs/companion-<UTC time>.mcap; "

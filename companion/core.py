@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from companion.messages import FanCommand, Reference, StateEstimate, TrackCommand, TrackingErrors
+from common.messages import FanCommand, Reference, StateEstimate, TrackCommand, TrackingErrors
 from companion.model import RobotModel
 from companion.params import Params
 from companion.suction import SuctionController

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from functools import partial
 from typing import TYPE_CHECKING, Callable
 
-from companion.messages import Health
+from common.messages import Health
 
 if TYPE_CHECKING:  # the vehicle, companion/app.py
     from companion.app import Companion

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from common.angles import wrap_pi_exact
+
 from companion.fuzzy_reference import RuleBase, is_sign_symmetric, load_rules, reference_levels
 
 DEFAULT_GRID = 81  # lookup surface resolution (81 x 81, step 0.025 in normalised units)
@@ -197,13 +199,12 @@ def lookup_surface(rb: RuleBase, n: int = DEFAULT_GRID, interp: str = "triangles
 # Gain scheduler
 # --------------------------------------------------------------------------------------
 
-_TWO_PI = 2.0 * math.pi
-
-
 def _wrap(a: float) -> float:
+    """e_psi to [-pi, pi], exactly (the surface's cells must not move by an ulp); an infinite
+    error is a caller's bug, refused."""
     if math.isinf(a):
         raise ValueError("fuzzy gain scheduler: e_psi is infinite")
-    return math.remainder(a, _TWO_PI)
+    return wrap_pi_exact(a)
 
 
 class GainScheduler:

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
-from companion.messages import StateEstimate, TrackCommand
+from common.messages import StateEstimate, TrackCommand
 
 
 @dataclass(slots=True)

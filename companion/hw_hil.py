@@ -42,8 +42,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from companion.hardware import HardwareSample  # noqa: E402
-from companion.messages import (EncoderMeasurement, Health, ImuMeasurement, PressureMeasurement,  # noqa: E402
-                                StateEstimate, TrackCommand, UwbMeasurement)
+from common.messages import (EncoderMeasurement, Health, ImuMeasurement, PressureMeasurement,  # noqa: E402
+                                StateEstimate, TrackCommand, TrueState, UwbMeasurement)
 from companion.params import Params  # noqa: E402
 # imported before the handshake: a cold import (~0.5 s) after the first observation made
 # the simulator give up waiting for the answer
@@ -101,21 +101,8 @@ def us(t_s: float) -> int:
     return int(round(t_s * 1e6))
 
 
-@dataclass(slots=True)
-class Truth:
-    """What the simulator says is true at one step (float32 on the wire)."""
-    t_s: float
-    x_m: float
-    y_m: float
-    psi_rad: float
-    vx_mps: float
-    vy_mps: float
-    psi_dot_rps: float
-    dp_pa: float = float("nan")
-
-
 def decode_record(m) -> object | None:
-    """A sensor record (companion.messages) from one HIL message, or None."""
+    """A sensor record (common.messages) from one HIL message, or None."""
     name = m.get_type()
     if name == "HIL_SENSOR" and m.id == 0:
         t = m.time_usec / 1e6
@@ -133,7 +120,7 @@ def decode_record(m) -> object | None:
 class HilHardware:
     """Hardware over MAVLink to sitl/sitl_process.py. ``HilHardware(params, addr)``.
 
-    After each step: ``truth`` (the simulator's Truth), ``records`` (the sensor records of the
+    After each step: ``truth`` (the simulator's TrueState), ``records`` (the sensor records of the
     observation), ``gauge_pa`` (the last pressure record, NaN before the first), ``lost``.
     """
 
@@ -156,8 +143,8 @@ class HilHardware:
         self.rx = mavlink.MAVLink(None)
         self.rx.robust_parsing = True
         self.cmd = (0.0, 0.0, 0.0)
-        self.truth: Truth | None = None
-        self.read_truth: Truth | None = None
+        self.truth: TrueState | None = None
+        self.read_truth: TrueState | None = None
         self.records: list = []
         self._pending: list = []
         self._step_vel: dict[int, tuple[float, float]] = {}
@@ -232,7 +219,7 @@ class HilHardware:
                 return False
             w, z = m.q[0], m.q[3]
             dp = self._pending_dp
-            self.truth = Truth(t, m.x, m.y, 2.0 * math.atan2(z, w), m.vx, m.vy, m.yawspeed, dp)
+            self.truth = TrueState(t, m.x, m.y, 2.0 * math.atan2(z, w), m.vx, m.vy, m.yawspeed, dp)
             recs = self._pending
             for r in recs:
                 if isinstance(r, UwbMeasurement):

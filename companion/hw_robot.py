@@ -8,7 +8,7 @@ Time: hardware time is the injected monotonic clock minus its value at construct
 drivers stamp their records on that same clock (companion/drivers/__init__.py); read() shifts
 them to hardware time before the estimator sees them, so estimates, samples and the
 companion's log share one time base starting at 0. Not lockstep: step() does nothing and the
-companion's loop (companion/app.py run) paces itself on the wall clock.
+companion's loop (companion/scheduler.py) paces itself on the wall clock.
 
 Chamber pressure: the freshest gauge reading. Before the first one, and once the gauge has
 been silent for ``gauge_timeout_s``, read() reports dp_pa = 0.0: no evidence of suction is
@@ -43,7 +43,7 @@ from typing import Callable
 
 from companion.drivers import FanDriver, SensorDriver, TrackDriver
 from companion.hardware import HardwareSample
-from companion.messages import Health, PressureMeasurement, TrackCommand
+from common.messages import Health, PressureMeasurement, TrackCommand
 from companion.params import Params
 from estimator.ekf import Estimator
 

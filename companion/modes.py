@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 from companion.mavlink import modes as ident
 from companion.mavlink.mission_protocol import STATE_ACTIVE, STATE_COMPLETE, STATE_PAUSED
-from companion.messages import Reference
+from common.messages import Reference
 from mission.items import MissionPlan, build_plan, waypoint_wall
 
 if TYPE_CHECKING:  # the vehicle, companion/app.py

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 
-from companion.messages import FanCommand, TrackCommand
+from common.messages import FanCommand, TrackCommand
 from companion.model import RobotModel
 from companion.params import Params
 

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import math
 
-from companion.messages import Reference, StateEstimate, TrackCommand, TrackingErrors
+from common.angles import wrap_pi
+from common.messages import Reference, StateEstimate, TrackCommand, TrackingErrors
 from companion.model import RobotModel
 from companion.params import Params
 
@@ -16,11 +17,6 @@ from companion.params import Params
 # speed instead (rw - V = i * V_SLIP_FLOOR). Matches the order of a real speed loop's
 # resolution; the plant's own regularisation is a separate, smaller number.
 V_SLIP_FLOOR = 0.005
-
-
-def wrap_pi(a: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def tracking_errors(est: StateEstimate, ref: Reference) -> tuple[float, float, float]:

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from companion.messages import (EncoderMeasurement, Health, ImuMeasurement, PressureMeasurement,
+from common.messages import (EncoderMeasurement, Health, ImuMeasurement, PressureMeasurement,
                                 StateEstimate, UwbMeasurement)
 from estimator.aid_sources.encoders import EncoderAiding
 from estimator.aid_sources.gravity import GravityHeading, heading_from_specific_force  # noqa: F401
@@ -32,8 +32,9 @@ from estimator.horizon import DelayBuffer
 from estimator.monitors import GyroCheck, health
 from estimator.output import carry_state, output_covariance
 from estimator.params import resolve
+from common.angles import wrap_pi
 from estimator.process import (IB, IPSI, IS, IV, IVY, IW, IX, IY, IYB, NX, f_state,  # noqa: F401
-                               jacobian_f, process_noise, vy_variance, wrap)
+                               jacobian_f, process_noise, vy_variance)
 from estimator.sideslip import SideslipModel
 
 _KINDS = (UwbMeasurement, ImuMeasurement, EncoderMeasurement, PressureMeasurement)
@@ -81,7 +82,7 @@ class Estimator:
             vals = list(state) + [0.0] * (NX - len(state))
             x0 = vals[:NX]
             t0 = 0.0 if t_s is None else t_s
-        x0[IPSI] = wrap(x0[IPSI])
+        x0[IPSI] = wrap_pi(x0[IPSI])
         self.ekf.x = np.array(x0, dtype=float)
         self.ekf.P = np.diag([sp ** 2, sp ** 2, spsi ** 2, p.ekf_init_v_sigma_mps ** 2,
                               p.ekf_init_w_sigma_rps ** 2, p.ekf_init_bias_sigma_rps ** 2,
@@ -194,7 +195,7 @@ class Estimator:
             self._out_P = self.ekf.P.copy()
         P = self._out_P
         h, _ = self.health()
-        self._out = StateEstimate(t_end, X, Y, wrap(psi), v, w, h,
+        self._out = StateEstimate(t_end, X, Y, wrap_pi(psi), v, w, h,
                                   math.sqrt(0.5 * (P[IX, IX] + P[IY, IY])), math.sqrt(P[IPSI, IPSI]),
                                   vy)
 

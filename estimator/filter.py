@@ -31,7 +31,8 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from estimator.process import IPSI, NX, f_state, jacobian_f, wrap
+from common.angles import wrap_pi
+from estimator.process import IPSI, NX, f_state, jacobian_f
 from estimator.sideslip import SideslipModel
 
 _E = np.eye(NX)
@@ -53,7 +54,7 @@ class UnicycleEKF(ExtendedKalmanFilter):
         """u is the step dt. Sets F at the prior state, then moves x through f."""
         self.F = jacobian_f(self.x, u, self.vy_tau_s, self.slip_tau_s, self.ss, self.yb_tau_s)
         self.x = f_state(self.x, u, self.vy_tau_s, self.slip_tau_s, self.ss, self.yb_tau_s)
-        self.x[IPSI] = wrap(self.x[IPSI])
+        self.x[IPSI] = wrap_pi(self.x[IPSI])
 
     def fuse_scalar(self, h: np.ndarray, innov: float, r: float, gate: float) -> tuple[bool, float]:
         """Fuse one scalar measurement with row h, innovation z - h(x), variance r.
@@ -69,7 +70,7 @@ class UnicycleEKF(ExtendedKalmanFilter):
         self.P = ikh @ P @ ikh.T + r * np.outer(k, k)
         self.P = 0.5 * (self.P + self.P.T)
         self.x = self.x + k * innov
-        self.x[IPSI] = wrap(self.x[IPSI])
+        self.x[IPSI] = wrap_pi(self.x[IPSI])
         return True, d2
 
     def fuse_vector(self, H: np.ndarray, innov: np.ndarray, R: np.ndarray, gate: float) -> tuple[bool, float]:
@@ -88,6 +89,6 @@ class UnicycleEKF(ExtendedKalmanFilter):
         self.P = ikh @ P @ ikh.T + K @ R @ K.T
         self.P = 0.5 * (self.P + self.P.T)
         self.x = self.x + K @ innov
-        self.x[IPSI] = wrap(self.x[IPSI])
+        self.x[IPSI] = wrap_pi(self.x[IPSI])
         self.y, self.S, self.SI, self.K = innov, S, Si, K
         return True, d2

@@ -13,9 +13,10 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from companion.messages import Health
+from common.messages import Health
 from estimator.filter import UnicycleEKF
-from estimator.process import IB, IPSI, IW, IX, IY, wrap
+from common.angles import wrap_pi
+from estimator.process import IB, IPSI, IW, IX, IY
 
 
 class GyroCheck:
@@ -46,7 +47,7 @@ class GyroCheck:
             return
         self._int += (rate - self.ekf.x[IB]) * (t - self._t)
         self._t = t
-        e = wrap(psi_a - self._int - self._e0)
+        e = wrap_pi(psi_a - self._int - self._e0)
         na = p.ekf_gyro_check_avg
         k = self._n
         if k == 0:

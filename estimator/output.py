@@ -20,7 +20,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from companion.messages import EncoderMeasurement, ImuMeasurement
+from common.messages import EncoderMeasurement, ImuMeasurement
 from estimator.aid_sources.encoders import EncoderAiding
 from estimator.process import (IB, IPSI, IS, IV, IW, IX, IY, NX, advance_pose, jacobian_f,
                                slow_state_noise)

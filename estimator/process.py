@@ -54,11 +54,6 @@ IX, IY, IPSI, IV, IW, IB, IVY, IS, IYB = range(NX)
 _TWO_PI = 2.0 * math.pi
 
 
-def wrap(a: float) -> float:
-    """Angle to [-pi, pi)."""
-    return (a + math.pi) % _TWO_PI - math.pi
-
-
 def advance_pose(X: float, Y: float, psi: float, v: float, vy: float, w: float,
                  dt: float) -> tuple[float, float, float]:
     """The pose moved by (v, vy, w) over dt at the mid-step heading."""

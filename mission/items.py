@@ -33,7 +33,8 @@ from dataclasses import dataclass, field, replace
 
 from pymavlink.dialects.v20 import common as ml
 
-from companion.params import Params
+from common.angles import wrap_deg
+from common.params import Params
 from mission.reference import Arc, Hold, Line, Pivot, Pose, ReferenceTrajectory, Segment, _Piece
 
 C = ml  # the MAVLink enums, as pymavlink's common dialect has them
@@ -243,10 +244,6 @@ class MissionPlan:
                 if seq not in reported and t_s >= self.item_end_s[seq]]
 
 
-def _wrap_deg(a: float) -> float:
-    return (a + 180.0) % 360.0 - 180.0
-
-
 def build_plan(items: list[MissionItem], start: Pose, p: Params, *, home_item: bool,
                first: int | None = None, t_start_s: float = 0.0) -> MissionPlan:
     """Segments from the robot's pose ``start`` through items[first:], placed at t_start_s."""
@@ -269,7 +266,7 @@ def build_plan(items: list[MissionItem], start: Pose, p: Params, *, home_item: b
         pose = _Piece(0.0, pose, seg).end()
 
     def turn_to(h_deg: float, seq: int) -> None:
-        d = _wrap_deg(h_deg - math.degrees(pose.psi_rad))
+        d = wrap_deg(h_deg - math.degrees(pose.psi_rad))
         if abs(d) >= max(p.mis_corner_deg, 1e-6):
             add(Pivot(d, pivot_rate), seq)
 

@@ -16,7 +16,7 @@ import bisect
 import math
 from dataclasses import dataclass
 
-from companion.messages import Reference
+from common.messages import Reference
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ import sys
 from companion.app import Companion
 from companion.hardware import HardwareSample
 from companion.mavlink.params_protocol import ParamStore
-from companion.messages import Health, PressureMeasurement, StateEstimate, TrackCommand
+from common.messages import Health, PressureMeasurement, StateEstimate, TrackCommand
 from companion.params import Params
 from estimator.ekf import Estimator
 from mission.reference import Pose

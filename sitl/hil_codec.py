@@ -21,7 +21,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from companion.hw_hil import HIL_DIFF_PRESSURE, HIL_IMU_FIELDS, NAN21, SYSID_SITL, decode_record, us  # noqa: E402
-from companion.messages import EncoderMeasurement, ImuMeasurement, PressureMeasurement, UwbMeasurement  # noqa: E402
+from common.messages import EncoderMeasurement, ImuMeasurement, PressureMeasurement, UwbMeasurement  # noqa: E402
 
 _F32X3 = struct.Struct("<3f")
 

@@ -18,6 +18,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from common.angles import wrap_pi
 from scipy.stats import chi2
 
 SETTLE_EY_M = 0.01
@@ -64,10 +66,6 @@ def pressure_metrics(dp: np.ndarray, dp_min: np.ndarray, fan_rpm: np.ndarray, fa
     }
 
 
-def _wrap_pi(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 class EstimatorMetrics:
     """The estimate against the truth, tick by tick: errors, NEES (whole pose, position,
     heading) and the time health was not OK."""
@@ -81,7 +79,7 @@ class EstimatorMetrics:
         self.degraded = 0
 
     def add(self, est, tr, covariance: np.ndarray) -> None:
-        e = np.array([est.x_m - tr.x_m, est.y_m - tr.y_m, _wrap_pi(est.psi_rad - tr.psi_rad)])
+        e = np.array([est.x_m - tr.x_m, est.y_m - tr.y_m, wrap_pi(est.psi_rad - tr.psi_rad)])
         P = covariance[:3, :3]
         self.pos_err2.append(e[0] * e[0] + e[1] * e[1])
         self.psi_err.append(e[2])

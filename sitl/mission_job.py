@@ -157,7 +157,7 @@ def _tracking_truth(sitl_log: Path, comp_log: Path) -> dict:
         import numpy as np
 
         from companion.mcap_recover import read_log
-        from companion.messages import Reference, StateEstimate
+        from common.messages import Reference, StateEstimate
         from companion.trajectory import tracking_errors
         from sitl.metrics import tracking_metrics
         tr = read_log(sitl_log).series.get("/truth")
@@ -209,6 +209,14 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE")
     ap.add_argument("--timeout", type=float, default=150.0, help="wall-time bound of the whole job (s)")
     return ap
+
+
+def _robot_sets(sets: list[str]) -> list[str]:
+    """The assignments the companion takes: the simulated world's own parameters (the seed,
+    the sensor models: sitl/params.py) mean nothing aboard and are the simulator's alone."""
+    from sitl.params import SIM_SPECS
+    sim = {s.name for s in SIM_SPECS}
+    return [a for a in sets if a.partition("=")[0].strip() not in sim]
 
 
 def _start_sitl(log: Path, sets: list[str], speed: str) -> subprocess.Popen:
@@ -306,7 +314,8 @@ def main(argv: list[str] | None = None) -> int:
         sitl = _start_sitl(log, sets, "max" if maxspeed else str(a.speedup))
         sitl_port = _listening_port(sitl, deadline)
         gcs_port = free_udp_port()
-        comp = _start_companion(sitl_port, gcs_port, comp_speed, Path(tmp.name) / "params.json", comp_log, sets)
+        comp = _start_companion(sitl_port, gcs_port, comp_speed, Path(tmp.name) / "params.json", comp_log,
+                                _robot_sets(sets))
         print(f"mission_job: sitl on 127.0.0.1:{sitl_port} (pid {sitl.pid}), companion on 127.0.0.1:{gcs_port} "
               f"(pid {comp.pid}); plan {plan_path.name}", flush=True)
         gcs = Gcs(gcs_port)

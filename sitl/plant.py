@@ -41,6 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from common.messages import TrueState
 from companion.params import Params
 # the kernel's constants and the layout of its vectors, re-exported: sitl.plant is the API
 from sitl.plant_contact import JAC_TANGENT, PITCH_TIP_MARGIN, SAT_LEVEL  # noqa: F401
@@ -87,7 +88,7 @@ def seal_points(p: Params, n: int = N_SEAL) -> np.ndarray:
 
 
 @dataclass(slots=True)
-class PlantTruth:
+class PlantTruth(TrueState):
     """The plant's true state and contact quantities (forces on the body, body frame).
 
     f1_n, f2_n: net longitudinal friction of the track elements (rolling resistance not
@@ -96,17 +97,9 @@ class PlantTruth:
     (what an accelerometer reads, gravity included). sat1/sat2: fraction of a track's
     elements whose shear law is saturated (1 - exp(-j/K) > SAT_LEVEL).
     """
-    t_s: float
-    x_m: float
-    y_m: float
-    psi_rad: float
-    vx_mps: float
-    vy_mps: float
-    psi_dot_rps: float
     omega1_rps: float
     omega2_rps: float
     fan_rpm: float
-    dp_pa: float
     fn1_n: float
     fn2_n: float
     fnq_n: float
@@ -197,8 +190,8 @@ class Plant:
     def truth(self) -> PlantTruth:
         s, o = self.state.tolist(), self._out.tolist()
         return PlantTruth(
-            self.t_s, s[IX], s[IY], s[IPSI], s[IVX], s[IVY], s[IWZ], s[IOM1], s[IOM2],
-            s[IFAN], s[IDP], o[O_FN1], o[O_FN2], o[O_FNQ], o[O_F1], o[O_F2], o[O_R1],
+            self.t_s, s[IX], s[IY], s[IPSI], s[IVX], s[IVY], s[IWZ], s[IDP], s[IOM1], s[IOM2],
+            s[IFAN], o[O_FN1], o[O_FN2], o[O_FNQ], o[O_F1], o[O_F2], o[O_R1],
             o[O_R2], o[O_AXSF], o[O_AYSF], -self.params.g * math.sin(self.params.gamma),
             o[O_SAT1], o[O_SAT2], o[O_FY1], o[O_FY2], o[O_MZL1], o[O_MZL2], o[O_SFX],
             o[O_SFY], o[O_SMZ], o[O_WZD])

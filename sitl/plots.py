@@ -20,7 +20,8 @@ from typing import TYPE_CHECKING, Any, Mapping
 import numpy as np
 
 from sitl.metrics import SETTLE_EPSI_RAD, SETTLE_EY_M
-from sitl.review_log import aligned, has_estimate, log_label, wrap_angle
+from common.angles import wrap_pi
+from sitl.review_log import aligned, has_estimate, log_label
 
 if TYPE_CHECKING:
     from companion.fuzzy_reference import RuleBase
@@ -173,7 +174,7 @@ def _log_estimate(plt, log: LogData, title: str):
     fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     dx = (es["x_m"][:n] - tr["x_m"][:n]) * 100.0
     dy = (es["y_m"][:n] - tr["y_m"][:n]) * 100.0
-    dpsi = np.degrees(wrap_angle(es["psi_rad"][:n] - tr["psi_rad"][:n]))
+    dpsi = np.degrees(wrap_pi(es["psi_rad"][:n] - tr["psi_rad"][:n]))
     units = ("x error (cm)", "y error (cm)", "heading error (deg)")
     for ax, d, sig, unit in zip(axs, (dx, dy, dpsi),
                                 (es.get("pos_sigma_m"), es.get("pos_sigma_m"), es.get("psi_sigma_rad")), units):

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from common.angles import wrap_pi
 from companion.mcap_recover import LogData
 from sitl.metrics import pressure_metrics, tracking_metrics
 
@@ -21,11 +22,6 @@ PLANT_EVENTS = ("detached", "tipped", "slid")
 def aligned(log: LogData, *topics: str) -> int:
     """Samples common to the topics (a cut-short log may end one channel a sample early)."""
     return min(len(log.series[t]["t_s"]) for t in topics)
-
-
-def wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Angles wrapped to [-pi, pi)."""
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def log_label(log: LogData) -> str:
@@ -86,7 +82,7 @@ def _estimate_errors(log: LogData) -> dict[str, Any]:
     n = aligned(log, "/estimate", "/truth")
     es, tr = log.series["/estimate"], log.series["/truth"]
     dx, dy = es["x_m"][:n] - tr["x_m"][:n], es["y_m"][:n] - tr["y_m"][:n]
-    dpsi = wrap_angle(es["psi_rad"][:n] - tr["psi_rad"][:n])
+    dpsi = wrap_pi(es["psi_rad"][:n] - tr["psi_rad"][:n])
     return {"est_position_rmse_m": float(np.sqrt(np.mean(dx * dx + dy * dy))),
             "est_heading_rmse_deg": float(np.degrees(np.sqrt(np.mean(dpsi * dpsi)))),
             "estimator_events": [f"{e.t_s:.2f} s: {e.message}" for e in log.events

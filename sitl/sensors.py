@@ -1,7 +1,7 @@
 """Sensor models driven by the plant's true state: UWB tag, IMU, sprocket encoders, gauge.
 
 Each sensor samples at its own rate, adds noise, bias, quantisation, dropouts and
-outliers, and delivers its record (companion.messages) after a latency: ``poll(truth)``
+outliers, and delivers its record (common.messages) after a latency: ``poll(truth)``
 returns what has ARRIVED by ``truth.t_s``, each record stamped with the time it was
 sampled at. Every parameter is declared in estimator/params.py (uwb_*, imu_*, enc_*,
 baro_*); faults are parameters too (scheduled times) or ``Fault`` records.
@@ -27,7 +27,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from companion.messages import (EncoderMeasurement, ImuMeasurement, PressureMeasurement,
+from common.angles import wrap_pi
+from common.messages import (EncoderMeasurement, ImuMeasurement, PressureMeasurement,
                                 UwbMeasurement)
 from estimator.params import resolve
 
@@ -58,10 +59,6 @@ class Fault:
 
 def _quant(x: float, q: float) -> float:
     return round(x / q) * q if q > 0.0 else x
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class _Clock:
@@ -233,7 +230,7 @@ class SensorSuite:
         if u_drop < p.imu_dropout_prob or self._fault("imu_blackout", t):
             return
         psi = tr.psi_rad
-        yaw = _wrap(_quant(psi + self.yaw_error_rad + p.imu_yaw_sigma_rad * n[2], p.imu_yaw_quant_rad))
+        yaw = wrap_pi(_quant(psi + self.yaw_error_rad + p.imu_yaw_sigma_rad * n[2], p.imu_yaw_quant_rad))
         rate = _quant(tr.psi_dot_rps + self.gyro_bias_rps + p.imu_gyro_sigma_rps * n[3], p.imu_gyro_quant_rps)
         if p.imu_truth_accel == "kinematic":
             fx = tr.ax_mps2 + self._cg * math.sin(psi)

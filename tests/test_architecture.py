@@ -27,10 +27,7 @@ last line.
 Citations: every "docs/model.md section N" / "docs/clients.md section N" in the tree names a
 section that exists, and nothing cites the pages outside the repository those two replace.
 
-Checks that fail while the refactor is in progress are marked xfail (strict=False): they run,
-and turn XPASS on their own when the offenders are gone; remove the mark then, so that the
-check keeps passing. Each failure message lists every offender: see them with
-``pytest --runxfail tests/test_architecture.py``.
+Each failure message lists every offender.
 """
 
 from __future__ import annotations
@@ -246,7 +243,7 @@ def _listing(title: str, lines: list[str]) -> str:
     return f"{title} ({len(lines)}):\n  " + "\n  ".join(lines)
 
 
-# --- the scanner on known input (these must always pass: they keep the xfails honest) --------
+# --- the scanner on known input (a broken scanner would pass everything) --------
 def test_scanner_sees_every_form_of_import():
     src = '''
 import sitl
@@ -310,23 +307,17 @@ def test_the_tree_is_where_the_checks_look():
 
 
 # --- the checks on the tree -----------------------------------------------------------------
-@pytest.mark.xfail(strict=False, reason="refactor in progress: companion/app.py named "
-                   "'sitl.companion_sim:make_hardware' as its default hardware")
 def test_companion_never_imports_sitl_not_even_by_string():
     bad = [str(i) for i in all_imports() if i.src_pkg == "companion" and i.dst_pkg == "sitl"]
     assert not bad, _listing("companion importing sitl", bad)
 
 
-@pytest.mark.xfail(strict=False, reason="refactor in progress: estimator and mission import companion "
-                   "(messages, params) until common/ exists")
 def test_packages_import_only_downwards():
     bad = [str(i) for i in layer_violations(all_imports())]
     assert not bad, _listing("imports against the layers sitl -> companion -> {estimator, mission} "
                              "-> common", bad)
 
 
-@pytest.mark.xfail(strict=False, reason="refactor in progress: companion <-> estimator/mission cycles "
-                   "through companion.messages and companion.params")
 def test_no_package_import_cycle():
     g = package_graph(all_imports())
     found = cycles(g)
@@ -343,8 +334,6 @@ def test_no_package_import_cycle():
     assert not found, _listing("package import cycles", lines)
 
 
-@pytest.mark.xfail(strict=False, reason="refactor in progress: modules over 400 lines being split "
-                   "(companion/params.py, ...)")
 def test_no_module_over_400_lines():
     bad = []
     for p in source_files():
@@ -366,8 +355,6 @@ def test_size_allowlist_is_not_stale():
     assert not small, f"under {MAX_MODULE_LINES} lines, remove from MODULE_SIZE_ALLOWLIST: {small}"
 
 
-@pytest.mark.xfail(strict=False, reason="refactor in progress: functions over 80 lines being split "
-                   "(sitl/plant.py _kernel, sitl/runner.py run, ...)")
 def test_no_function_over_80_lines():
     bad = []
     for p in source_files():
@@ -416,8 +403,6 @@ def test_every_cited_section_of_our_docs_exists():
     assert not bad, _listing("citations of sections that do not exist", bad)
 
 
-@pytest.mark.xfail(strict=False, reason="refactor in progress: citations of paper-model.md and field notes "
-                   "not yet moved to docs/model.md and docs/clients.md")
 def test_nothing_cites_pages_outside_the_repository():
     bad = []
     for p in cited_files():

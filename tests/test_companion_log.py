@@ -1,4 +1,4 @@
-"""The companion's own MCAP log (issue 5): estimate, reference, commands, modes and MAVLink
+"""The companion's own MCAP log: estimate, reference, commands, modes and MAVLink
 events, log_time on the companion's clock, closed cleanly on SIGTERM/SIGINT."""
 
 from __future__ import annotations

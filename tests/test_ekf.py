@@ -14,12 +14,13 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from companion.messages import (EncoderMeasurement, Health, ImuMeasurement, PressureMeasurement,
+from common.messages import (EncoderMeasurement, Health, ImuMeasurement, PressureMeasurement,
                                 StateEstimate, UwbMeasurement)
 from companion.params import Params
 from estimator.aid_sources.gravity import heading_from_specific_force
+from common.angles import wrap_pi
 from estimator.ekf import (IB, IPSI, IS, IV, IVY, IW, IX, IY, IYB, NX, Estimator, SideslipModel,
-                           f_state, h_uwb_vel, jacobian_f, jacobian_uwb_vel, wrap)
+                           f_state, h_uwb_vel, jacobian_f, jacobian_uwb_vel)
 from estimator.horizon import DelayBuffer
 from estimator.monitors import health
 from sitl.sensors import Fault, SensorSuite
@@ -60,7 +61,7 @@ def truth_at(t, kind, s0=0.0):
     else:
         raise ValueError(kind)
     vy = s0 * w
-    return Truth(t, x, y, wrap(psi), v, vy, w, (v - TREAD / 2 * w) / R_SPROCKET,
+    return Truth(t, x, y, wrap_pi(psi), v, vy, w, (v - TREAD / 2 * w) / R_SPROCKET,
                  (v + TREAD / 2 * w) / R_SPROCKET, 0.0, 3000.0, -vy * w, v * w)
 
 
@@ -91,11 +92,11 @@ def simulate(kind="line", seed=0, T=30.0, sens=None, est=None, faults=(), s0=0.0
         e.predict(t)
         o = e.estimate()
         t_arr[k] = t
-        err[k] = (o.x_m - tr.x_m, o.y_m - tr.y_m, wrap(o.psi_rad - tr.psi_rad))
+        err[k] = (o.x_m - tr.x_m, o.y_m - tr.y_m, wrap_pi(o.psi_rad - tr.psi_rad))
         health[k] = int(o.health)
         th, xh, Ph = e.horizon()
         trh = truth_at(max(th, 0.0), kind, s0)
-        d = np.array([xh[IX] - trh.x_m, xh[IY] - trh.y_m, wrap(xh[IPSI] - trh.psi_rad)])
+        d = np.array([xh[IX] - trh.x_m, xh[IY] - trh.y_m, wrap_pi(xh[IPSI] - trh.psi_rad)])
         nees3[k] = d @ np.linalg.solve(Ph[:3, :3], d)
     return t_arr, err, health, nees3, e
 
@@ -288,7 +289,7 @@ def test_reset_and_api():
     assert e.covariance.shape == (NX, NX)
     e.reset(StateEstimate(10.0, -1.0, 0.5, 4.0, 0.05, 0.0, pos_sigma_m=0.2), None)
     o = e.estimate()
-    assert o.t_s == 10.0 and o.x_m == -1.0 and o.psi_rad == pytest.approx(wrap(4.0))
+    assert o.t_s == 10.0 and o.x_m == -1.0 and o.psi_rad == pytest.approx(wrap_pi(4.0))
     assert o.pos_sigma_m == pytest.approx(0.2)
     e.update(PressureMeasurement(10.0, 2000.0))
     e.predict(10.2)
@@ -339,10 +340,10 @@ def test_heading_wraps_through_pi():
     g = 9.81
     for k in range(1, 301):
         t = k * 0.01
-        psi = wrap(math.pi - 0.01 + 0.02 * t)
+        psi = wrap_pi(math.pi - 0.01 + 0.02 * t)
         e.update(ImuMeasurement(t, psi, 0.02, g * math.sin(psi), g * math.cos(psi) + 0.05 * 0.02, 0.0))
         e.predict(t)
-        assert abs(wrap(e.estimate().psi_rad - psi)) < math.radians(0.5)
+        assert abs(wrap_pi(e.estimate().psi_rad - psi)) < math.radians(0.5)
     assert e.stats["yaw_rejected"] == 0 and e.stats["acc_rejected"] == 0
 
 

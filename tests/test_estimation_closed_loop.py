@@ -16,8 +16,9 @@ from scipy.stats import chi2
 import sitl.companion_sim as companion_sim
 import sitl.runner as runner
 import sitl.world as world
-from companion.messages import Health
-from estimator.ekf import IB, Estimator, wrap
+from common.messages import Health
+from common.angles import wrap_pi
+from estimator.ekf import IB, Estimator
 from sitl import scenario
 from sitl.sensors import SensorSuite
 
@@ -59,7 +60,7 @@ def recorded_run(name, monkeypatch, **over):
     res = _run(name, **over)
     t = np.array([o.t_s for o in rec["est"]])
     pos = np.array([math.hypot(o.x_m - tr.x_m, o.y_m - tr.y_m) for o, tr in zip(rec["est"], rec["truth"])])
-    psi = np.array([wrap(o.psi_rad - tr.psi_rad) for o, tr in zip(rec["est"], rec["truth"])])
+    psi = np.array([wrap_pi(o.psi_rad - tr.psi_rad) for o, tr in zip(rec["est"], rec["truth"])])
     health = np.array([int(o.health) for o in rec["est"]])
     return res, t, pos, psi, health, np.array(rec["bias"]), np.array(rec["bias_true"]), rec["estimator"]
 

@@ -13,7 +13,7 @@ import pytest
 from companion.drivers import nlink
 from companion.drivers.nlink import TagFrame0, encode_tag_frame0
 from companion.hw_robot import MissingDriverError, RobotHardware, make_hardware, parse_serial
-from companion.messages import Health, ImuMeasurement, PressureMeasurement, TrackCommand
+from common.messages import Health, ImuMeasurement, PressureMeasurement, TrackCommand
 from companion.params import Params
 
 X0, Y0, PSI0 = 1.10, 0.95, math.pi / 2  # where the robot stands

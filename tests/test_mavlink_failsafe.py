@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from companion.mavlink import modes
-from companion.messages import Health
+from common.messages import Health
 from companion.params import Params
 from mavlink_support import free_udp_port
 from mission.items import home_item, waypoint_wall

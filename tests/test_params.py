@@ -6,7 +6,10 @@ import math
 
 import pytest
 
-from companion.params import SPEC_BY_NAME, SPECS, Params, describe_table
+import sitl  # noqa: F401  (every package's parameters registered: common/params.py)
+from common.params import Params, describe_table, spec, specs
+
+SPECS = specs()
 
 # Table 2 of Zhang et al. 2024 (docs/model.md section 7), parameter name -> value.
 TABLE2 = {
@@ -21,7 +24,7 @@ TABLE2 = {
 @pytest.mark.parametrize("name,value", sorted(TABLE2.items()))
 def test_defaults_equal_table2(name, value):
     assert getattr(Params(), name) == value
-    assert SPEC_BY_NAME[name].default == value
+    assert spec(name).default == value
 
 
 def test_other_documented_defaults():
@@ -256,13 +259,36 @@ def test_describe_table_contains_every_parameter():
 
 def test_docs_parameter_table_is_up_to_date():
     from pathlib import Path
-    from companion.params import describe_table
     doc = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
     assert doc.read_text().strip() == describe_table().strip(), \
         "docs/parameters.md is stale: run `sitl params > docs/parameters.md`"
 
 
 def test_every_parameter_has_a_unit_and_a_description():
-    from companion.params import SPECS
     for s in SPECS:
         assert s.unit and len(s.doc) > 10, s.name
+
+
+def test_each_package_declares_its_own_parameters():
+    """The registry merges the packages' tables: the robot's in common, the estimator's, the
+    mission's, the companion's, the simulated world's; none declares another's."""
+    from common.robot_params import ROBOT_SPECS
+    from companion.params import COMPANION_SPECS
+    from estimator.params import ESTIMATOR_SPECS
+    from mission.params import MISSION_SPECS
+    from sitl.params import SIM_SPECS
+    tables = [ROBOT_SPECS, MISSION_SPECS, ESTIMATOR_SPECS, COMPANION_SPECS, SIM_SPECS]
+    names = [s.name for t in tables for s in t]
+    assert len(names) == len(set(names)) == len(SPECS)
+    assert {s.group for s in SIM_SPECS} <= {"sensors", "sim"}  # what a robot does not have
+    assert all(s.name.startswith("ekf_") or s.name.endswith("_rate_hz") for s in ESTIMATOR_SPECS)
+
+
+def test_a_process_without_the_simulator_has_no_simulator_parameters():
+    """The companion aboard does not import sitl: its parameters are the robot's alone."""
+    import subprocess
+    import sys
+    code = ("import companion, sys; from common.params import Params; p = Params(); "
+            "sys.exit(0 if hasattr(p, 'Ks') and hasattr(p, 'ekf_delay_s') and not hasattr(p, 'uwb_sigma_m') "
+            "and 'sitl' not in sys.modules else 1)")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0

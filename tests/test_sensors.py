@@ -6,8 +6,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pytest
 
-from companion.messages import EncoderMeasurement, ImuMeasurement, PressureMeasurement, UwbMeasurement
-from estimator.params import ALL_SPECS, resolve
+from common.messages import EncoderMeasurement, ImuMeasurement, PressureMeasurement, UwbMeasurement
+from estimator.params import ESTIMATOR_SPECS, resolve
+from sitl.params import SIM_SPECS
 from sitl.sensors import Fault, SensorSuite
 
 
@@ -45,7 +46,7 @@ def of(out, kind):
 
 
 def test_every_parameter_documented_and_valid():
-    for s in ALL_SPECS:
+    for s in ESTIMATOR_SPECS + tuple(s for s in SIM_SPECS if s.group == "sensors"):
         assert s.doc and s.unit and s.name.split("_")[0] in ("uwb", "imu", "enc", "baro", "ekf")
         assert s.check(s.default) == s.default
     with pytest.raises(ValueError, match="uwb_rate_hz"):

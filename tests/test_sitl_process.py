@@ -50,7 +50,7 @@ def _sim_times(msgs, topic):
 
 
 def test_wire_codec_round_trip():
-    from companion.messages import EncoderMeasurement, ImuMeasurement, PressureMeasurement, UwbMeasurement
+    from common.messages import EncoderMeasurement, ImuMeasurement, PressureMeasurement, UwbMeasurement
     mav, rx = mavlink.MAVLink(None), mavlink.MAVLink(None)
     recs = [ImuMeasurement(1.23, -2.5, 0.125, 0.5, 9.75, -1.0), PressureMeasurement(0.5, 1234.5),
             UwbMeasurement(2.0, 1.5, -0.25, sigma_m=0.1), EncoderMeasurement(3.01, 1.0 / 3.0, -2.0)]
@@ -82,7 +82,7 @@ def test_in_process_wire_codec_is_bit_identical_to_the_mavlink_round_trip():
     """sitl/runner.py rounds its records as the link would (WireCodec.record, ~3 us); the real
     codec (encode_record -> pymavlink pack/parse -> decode_record) must give the same bits."""
     import numpy as np
-    from companion.messages import EncoderMeasurement, ImuMeasurement, PressureMeasurement, UwbMeasurement
+    from common.messages import EncoderMeasurement, ImuMeasurement, PressureMeasurement, UwbMeasurement
     w, rng = WireCodec(), np.random.default_rng(3)
     for k in range(2000):
         t = float(rng.uniform(0.0, 600.0))
@@ -143,7 +143,7 @@ def test_sitl_stops_and_closes_its_log_when_the_companion_is_killed(procs, tmp_p
         import estimator.ekf  # warm: HilHardware imports it between the first observation and
         # its answer, and cold that takes longer than the simulator's 0.5 s silence timeout
         from companion.hw_hil import HilHardware
-        from companion.messages import TrackCommand
+        from common.messages import TrackCommand
         from companion.params import Params
         hw = HilHardware(Params(), ("127.0.0.1", {port}))
         print("connected", flush=True)

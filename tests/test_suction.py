@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from companion.messages import TrackCommand
+from common.messages import TrackCommand
 from companion.model import RobotModel
 from companion.params import Params
 from companion.suction import SuctionController

@@ -1,6 +1,6 @@
 """Drivers for the robot's real devices, behind the companion's hardware boundary.
 
-Each driver turns a device's byte stream (or register map) into companion.messages records;
+Each driver turns a device's byte stream (or register map) into common.messages records;
 RobotHardware in companion/hw_robot.py is the real robot's Hardware (companion/hardware.py):
 it composes them with the estimator, as companion/hw_hil.py does for the simulator
 (``companion --hardware companion.hw_robot:make_hardware``). They never import sitl/.

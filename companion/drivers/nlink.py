@@ -24,7 +24,7 @@ from companion.drivers.nlink_frames import (HEADER, MARK_NODE_FRAME2, MARK_TAG_F
                                             TAG_FRAME0_LEN, NLinkParser, NodeFrame2, NodeRange, TagFrame0,
                                             checksum, decode_node_frame2, decode_tag_frame0,
                                             encode_node_frame2, encode_tag_frame0)
-from companion.messages import UwbMeasurement
+from common.messages import UwbMeasurement
 
 
 # --- to the estimator ----------------------------------------------------------------------

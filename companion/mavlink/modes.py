@@ -8,7 +8,7 @@ accepted in DO_SET_MODE and SET_MODE whatever the identity (docs/clients.md sect
 custom_sub_mode (p3) != 0 or a value with bits above 16 set: PX4 main/sub; otherwise a
 Rover number.
 
-What each mode does to the robot is in companion/app.py; every mode keeps the suction
+What each mode does to the robot is in companion/modes.py; every mode keeps the suction
 running (the fan is never stopped on a wall).
 """
 

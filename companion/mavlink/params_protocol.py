@@ -26,7 +26,7 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import common as ml
 
-from companion.params import SPECS, Params, ParamSpec
+from companion.params import Params, ParamSpec, specs
 
 HIDDEN_GROUPS = {"sensors", "sim"}
 MAV_PARAM_TYPE_UINT8, MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32 = (
@@ -39,7 +39,8 @@ def param_id_of(name: str) -> str:
     return f"{name[:11]}_{zlib.crc32(name.encode()) & 0xFFFF:04x}"
 
 
-EXPOSED: tuple[ParamSpec, ...] = tuple(s for s in SPECS if s.group not in HIDDEN_GROUPS)
+# the companion's package holds every parameter a robot has (companion/__init__.py)
+EXPOSED: tuple[ParamSpec, ...] = tuple(s for s in specs() if s.group not in HIDDEN_GROUPS)
 _ID_TO_SPEC = {param_id_of(s.name): s for s in EXPOSED}
 assert len(_ID_TO_SPEC) == len(EXPOSED), "parameter id collision"
 _INDEX = {s.name: k for k, s in enumerate(EXPOSED)}

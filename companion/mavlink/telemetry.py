@@ -20,7 +20,7 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
-from companion.messages import Health
+from common.messages import Health
 
 P_AMBIENT_PA = 101325.0
 

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from companion.messages import EncoderMeasurement
+from common.messages import EncoderMeasurement
 from estimator.filter import UnicycleEKF
 from estimator.process import IPSI, IS, IV, NX
 

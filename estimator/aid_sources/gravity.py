@@ -19,9 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from companion.messages import ImuMeasurement
+from common.messages import ImuMeasurement
 from estimator.filter import UnicycleEKF
-from estimator.process import IPSI, IV, IVY, IW, NX, wrap
+from common.angles import wrap_pi
+from estimator.process import IPSI, IV, IVY, IW, NX
 from estimator.sideslip import SideslipModel
 
 _H_PSI = np.eye(NX)[IPSI].copy()
@@ -69,7 +70,7 @@ class GravityHeading:
             return None
         psi_a = math.atan2(fx, fy) if self.gc > 0 else math.atan2(-fx, -fy)
         ra = (p.ekf_acc_sigma_mps2 ** 2 + p.ekf_acc_dist_gain * self.dev2) / (gc * gc)
-        ok, d2 = ekf.fuse_scalar(_H_PSI, wrap(psi_a - ekf.x[IPSI]), ra, p.ekf_acc_gate_chi2)
+        ok, d2 = ekf.fuse_scalar(_H_PSI, wrap_pi(psi_a - ekf.x[IPSI]), ra, p.ekf_acc_gate_chi2)
         st["acc_fused" if ok else "acc_rejected"] += 1
         self.nis += self.nis_alpha * (min(d2, 100.0) - self.nis)
         return psi_a, ra

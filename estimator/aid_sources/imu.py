@@ -14,9 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from companion.messages import ImuMeasurement
+from common.messages import ImuMeasurement
 from estimator.filter import UnicycleEKF
-from estimator.process import IB, IPSI, IW, IYB, NX, wrap
+from common.angles import wrap_pi
+from estimator.process import IB, IPSI, IW, IYB, NX
 
 _E = np.eye(NX)
 _H_YAW = _E[IPSI] + _E[IYB]
@@ -36,6 +37,6 @@ class ImuAiding:
         ekf.fuse_scalar(_H_GYRO, m.yaw_rate_rps - ekf.x[IW] - ekf.x[IB], p.ekf_gyro_sigma_rps ** 2, math.inf)
         st["gyro_fused"] += 1
         if m.yaw_rad == m.yaw_rad:
-            ok, _ = ekf.fuse_scalar(_H_YAW, wrap(m.yaw_rad - ekf.x[IPSI] - ekf.x[IYB]),
+            ok, _ = ekf.fuse_scalar(_H_YAW, wrap_pi(m.yaw_rad - ekf.x[IPSI] - ekf.x[IYB]),
                                     p.ekf_yaw_sigma_rad ** 2, p.ekf_yaw_gate_chi2)
             st["yaw_fused" if ok else "yaw_rejected"] += 1

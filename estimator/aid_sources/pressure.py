@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from companion.messages import PressureMeasurement
+from common.messages import PressureMeasurement
 from estimator.sideslip import SideslipModel
 
 

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from companion.messages import UwbMeasurement
+from common.messages import UwbMeasurement
 from estimator.filter import UnicycleEKF
 from estimator.process import IPSI, IV, IVY, IX, IY, NX
 

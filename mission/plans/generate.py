@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from companion.params import Params
+from common.params import Params
 from mission.items import FRAME_GLOBAL_REL, FRAME_MISSION, NAV_DELAY, MissionItem, change_speed, circle_wall, renumber, waypoint_wall
 from mission.plan import PlanFile, save
 

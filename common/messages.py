@@ -68,6 +68,21 @@ class StateEstimate:
     vy_mps: float = 0.0  # lateral speed, body y: a turning skid-steered robot slides sideways
 
 
+# --- the simulator's truth (SITL only: a robot has none) --------------------------------------
+@dataclass(slots=True)
+class TrueState:
+    """The true pose, twist and chamber pressure at one step: what the simulator knows and
+    the companion is told over HIL (for truth-mode control and the metrics of a run)."""
+    t_s: float
+    x_m: float
+    y_m: float
+    psi_rad: float
+    vx_mps: float  # body x
+    vy_mps: float  # body y
+    psi_dot_rps: float
+    dp_pa: float
+
+
 # --- mission -> controllers ----------------------------------------------------------------
 @dataclass(slots=True)
 class Reference:

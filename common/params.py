@@ -1,0 +1,251 @@
+"""The parameter registry: every parameter of the robot, its wall, its controllers and the
+simulated world is declared once, in the package that owns it, with name, unit, default,
+physical range and where the default comes from; this module merges the tables.
+
+Who declares what (each table is registered when its package is imported, and each
+package imports the packages below it, so whoever holds a package holds its parameters
+and theirs):
+- common/robot_params.py: the robot and its wall (geometry, mass, friction, fan, motors);
+- mission/params.py: planning a mission on the wall (speeds, the wall's map and frame);
+- estimator/params.py: the estimator (ekf_*) and the sensor rates it expects;
+- companion/params.py: controllers, suction, failsafes, the MAVLink vehicle, the log;
+- sitl/params.py: the simulated sensors and the plant's numerics (a robot has none).
+
+The same tables feed TOML overrides, ``--set name=value`` on the command line, the MAVLink
+parameter protocol and the metadata of every log. A wrong name or a value outside its
+range is refused with a message that names it.
+
+Sources: "T2" is Table 2 of Zhang et al., Sensors 2024, 24(1), 144; "paper" is its text;
+"chosen" means the paper gives no value and the default is ours, with the reason in the
+description.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    name: str
+    default: float | int | str
+    unit: str
+    lo: float | None  # inclusive physical lower bound, None = unbounded
+    hi: float | None  # inclusive physical upper bound
+    group: str
+    doc: str
+    choices: tuple[str, ...] = ()  # for choice parameters (default is a str)
+
+    @property
+    def kind(self) -> type:
+        if self.choices:
+            return str
+        return type(self.default)
+
+    def check(self, value: Any) -> float | int | str:
+        """Return the value converted to this parameter's kind, or raise ValueError."""
+        if self.choices:
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                idx = int(value)
+                if idx != value or not 0 <= idx < len(self.choices):
+                    raise ValueError(f"parameter {self.name!r}: index {value!r} is not one of "
+                                     f"0..{len(self.choices) - 1} ({', '.join(self.choices)})")
+                return self.choices[idx]
+            if not isinstance(value, str) or value not in self.choices:
+                raise ValueError(f"parameter {self.name!r}: {value!r} is not one of "
+                                 f"{', '.join(self.choices)}")
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            if isinstance(value, str):
+                try:
+                    value = float(value)
+                except ValueError:
+                    raise ValueError(f"parameter {self.name!r}: {value!r} is not a number") from None
+            else:
+                raise ValueError(f"parameter {self.name!r}: {value!r} is not a number")
+        if not math.isfinite(value):
+            raise ValueError(f"parameter {self.name!r}: {value!r} is not finite")
+        if self.kind is int:
+            if value != int(value):
+                raise ValueError(f"parameter {self.name!r}: {value!r} is not an integer")
+            value = int(value)
+        else:
+            value = float(value)
+        if self.lo is not None and value < self.lo:
+            raise ValueError(f"parameter {self.name!r}: {value} {self.unit} is below its physical "
+                             f"range [{self.lo}, {self.hi}]")
+        if self.hi is not None and value > self.hi:
+            raise ValueError(f"parameter {self.name!r}: {value} {self.unit} is above its physical "
+                             f"range [{self.lo}, {self.hi}]")
+        return value
+
+
+def param(name, default, unit, lo, hi, group, doc, choices=()) -> ParamSpec:
+    """One row of a package's parameter table."""
+    return ParamSpec(name, default, unit, lo, hi, group, doc, tuple(choices))
+
+
+
+_REGISTRY: dict[str, ParamSpec] = {}  # name -> spec, in the order the tables were registered
+_CROSS_CHECKS: list[Callable[["Params"], None]] = []
+
+
+def register(table: Iterable[ParamSpec], cross_check: Callable[["Params"], None] | None = None) -> tuple[ParamSpec, ...]:
+    """Add a package's table (and a check between its parameters); a name declared twice
+    is refused. Registering the same table again is a no-op. Returns the table."""
+    table = tuple(table)
+    for s in table:
+        old = _REGISTRY.get(s.name)
+        if old is not None and old != s:
+            raise ValueError(f"parameter {s.name!r} declared twice")
+        _REGISTRY[s.name] = s
+    if cross_check is not None and cross_check not in _CROSS_CHECKS:
+        _CROSS_CHECKS.append(cross_check)
+    return table
+
+
+def specs() -> tuple[ParamSpec, ...]:
+    """Every parameter registered so far, in registration order."""
+    return tuple(_REGISTRY.values())
+
+
+def spec(name: str) -> ParamSpec:
+    """The declaration of one parameter; an unknown name is refused with the closest ones."""
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        close = difflib.get_close_matches(name, _REGISTRY, n=3)
+        hint = f" (did you mean {', '.join(close)}?)" if close else ""
+        raise ValueError(f"unknown parameter {name!r}{hint}") from None
+
+
+class Params:
+    """An immutable, validated set of parameter values. Read them as attributes.
+
+    >>> p = Params(gamma_deg=30)
+    >>> p.gamma_deg, p.m
+    (30.0, 2.73)
+    """
+
+    def __init__(self, **overrides: Any) -> None:
+        # Values live in the instance's __dict__: read as fast as slots, and the set of names
+        # is the registry's at construction (a package imported later adds its own).
+        values = {s.name: s.default for s in _REGISTRY.values()}
+        for name, value in overrides.items():
+            values[name] = spec(name).check(value)
+        d = self.__dict__
+        d.update(values)
+        d["_names"] = tuple(values)
+        for check in _CROSS_CHECKS:
+            check(self)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError("Params are immutable: use replace()")
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError("Params are immutable")
+
+    def replace(self, **overrides: Any) -> "Params":
+        return Params(**{**self.as_dict(), **overrides})
+
+    def as_dict(self) -> dict[str, float | int | str]:
+        return {name: getattr(self, name) for name in self._names}
+
+    def changed(self) -> dict[str, float | int | str]:
+        """The values that differ from their defaults."""
+        return {n: v for n, v in self.as_dict().items() if v != _REGISTRY[n].default}
+
+    def __repr__(self) -> str:
+        return f"Params({', '.join(f'{k}={v!r}' for k, v in self.changed().items())})"
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Params) and self.as_dict() == other.as_dict()
+
+    # --- derived quantities used everywhere ---------------------------------------------
+    @property
+    def G(self) -> float:
+        """Weight m g, N."""
+        return self.m * self.g
+
+    @property
+    def gamma(self) -> float:
+        """Wall inclination, rad."""
+        return math.radians(self.gamma_deg)
+
+    @property
+    def Ap(self) -> float:
+        """Chamber area l1 l2, m^2."""
+        return self.l1 * self.l2
+
+    @property
+    def k_s(self) -> float:
+        """Seal ratio Fp / F_delta (geometric unless seal_ratio is set)."""
+        if self.seal_ratio > 0.0:
+            return self.seal_ratio
+        seal_area = (self.l1 + self.l2) * self.d + 4.0 * self.d ** 2 / 3.0
+        return math.inf if seal_area == 0.0 else self.Ap / seal_area
+
+    # --- loading ------------------------------------------------------------------------
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any], base: "Params | None" = None) -> "Params":
+        """Build from a flat mapping or a TOML-like table of groups ({group: {name: value}})."""
+        flat: dict[str, Any] = {}
+        for key, value in values.items():
+            if isinstance(value, Mapping):
+                for name, v in value.items():
+                    ps = spec(name)
+                    if ps.group != key:
+                        raise ValueError(f"parameter {name!r} belongs to group [{ps.group}], "
+                                         f"not [{key}]")
+                    flat[name] = v
+            else:
+                flat[key] = value
+        return (base or cls()).replace(**flat)
+
+    @classmethod
+    def from_toml(cls, path: str | Path, base: "Params | None" = None) -> "Params":
+        data = read_toml(path)
+        try:
+            return cls.from_mapping(data, base)
+        except ValueError as e:
+            raise ValueError(f"{path}: {e}") from None
+
+    def with_assignments(self, assignments: Iterable[str]) -> "Params":
+        """Apply command-line 'name=value' strings."""
+        over: dict[str, Any] = {}
+        for a in assignments:
+            name, sep, value = a.partition("=")
+            name = name.strip()
+            if not sep or not name:
+                raise ValueError(f"--set {a!r}: expected name=value")
+            ps = spec(name)
+            value = value.strip()
+            # A choice may be given by name or by index (as MAVLink parameters carry it).
+            over[name] = int(value) if ps.choices and value.isdigit() else value
+        return self.replace(**over)
+
+
+def read_toml(path: str | Path) -> dict:
+    """A TOML file's table; a syntax error is refused naming the file."""
+    with open(path, "rb") as f:
+        try:
+            return tomllib.load(f)
+        except tomllib.TOMLDecodeError as e:
+            raise ValueError(f"{path}: not valid TOML: {e}") from None
+
+
+def describe_table() -> str:
+    """The parameter table as Markdown (docs/parameters.md is generated from it)."""
+    rows = ["# Parameters", "",
+            "Generated from the packages' parameter tables (common/params.py merges them) by `sitl params > docs/parameters.md`; do not edit.",
+            "T2 is Table 2 of Zhang et al., Sensors 2024; 'chosen' defaults are ours, with the reason.",
+            "", "| name | group | default | unit | range | description |", "|---|---|---|---|---|---|"]
+    for s in specs():
+        rng = "/".join(s.choices) if s.choices else f"[{s.lo}, {s.hi}]"
+        rows.append(f"| `{s.name}` | {s.group} | {s.default} | {s.unit} | {rng} | {s.doc} |")
+    return "\n".join(rows)
