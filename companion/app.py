@@ -10,8 +10,7 @@ suction controller runs in every mode, armed or not: the fan is never stopped on
 ``safe_state`` (on leaving the loop, SIGINT/SIGTERM) leaves the tracks stopped and the fan
 at the holding set-point.
 
-Time: the control loop runs on hardware time, the link on the wall clock; the fixed-rate
-loop and simulated time standing still while idle are companion/scheduler.py's.
+Time: hardware time for the loop, the wall clock for the link (companion/scheduler.py).
 """
 
 from __future__ import annotations
@@ -33,9 +32,11 @@ from companion.mavlink.telemetry import VehicleSnapshot
 from companion.scheduler import Scheduler
 from common.messages import Health, TrackCommand
 from companion.params import Params
-from estimator.params import ESTIMATOR_SPECS
+from estimator.params import waiting_for_restart
 from mission.items import MissionError, MissionItem, MissionPlan, has_home
 from mission.reference import Pose, ReferenceTrajectory
+
+FAILED = Health.FAILED  # read every control period: a module constant, not an enum lookup
 
 class Companion:
     """The vehicle (implements the endpoint's VehicleCore: companion/mavlink/vehicle.py)."""
@@ -60,6 +61,9 @@ class Companion:
         self.plan: MissionPlan | None = None
         self.reported: set[int] = set()
         self.snap = VehicleSnapshot()
+        self._snap_of: tuple = ()  # (sample, set-point, command, fan): snapshot() fills from it
+        self.dp_min_pa = 0.0  # dp_min at the estimated heading, this period
+        self._dt_s = 1.0 / p.ctrl_rate_hz
         self.record: TickRecord | None = None  # the last control period's
         self._health = Health.OK
         self.core = self._build_core(p)
@@ -83,10 +87,6 @@ class Companion:
     def mode(self) -> mode_ids.Mode:
         """The mode's MAVLink identity (the endpoint's heartbeat and commands use it)."""
         return self._mode.ident
-
-    @property
-    def suction(self):
-        return self.core.suction
 
     @property
     def mission(self):
@@ -288,6 +288,7 @@ class Companion:
 
     def params_changed(self, params: Params) -> None:
         self.core = self._build_core(params)
+        self._dt_s = 1.0 / params.ctrl_rate_hz
         if self.plan is not None:
             self.core.prepare(self.plan.trajectory)
         if self.log is not None:
@@ -295,14 +296,15 @@ class Companion:
         self._log("info", "parameters changed: controllers rebuilt")
         # The estimator lives in the hardware (companion/hw_hil.py, hw_robot.py) and is built
         # once, with derived constants: say so rather than acknowledge a change that waits.
-        running = getattr(getattr(self.hw, "estimator", None), "p", None)  # what it was built with
-        stale = [s.name for s in ESTIMATOR_SPECS
-                 if running is not None and getattr(running, s.name) != getattr(params, s.name)]
+        stale = waiting_for_restart(getattr(getattr(self.hw, "estimator", None), "p", None), params)
         if stale:
             more = f" (+{len(stale) - 1})" if len(stale) > 1 else ""  # STATUSTEXT: 50 chars
             self._say(4, f"{param_id_of(stale[0])}{more}: takes effect at restart")
 
     def snapshot(self) -> VehicleSnapshot:
+        """What telemetry reports, filled when asked (a few times a second, not every tick)."""
+        self.snap.take(*self._snap_of)
+        self.snap.dp_min_pa = self.dp_min_pa
         return self.snap
 
     def _failsafe_event(self, fs: Failsafe, ev: str) -> None:
@@ -326,20 +328,20 @@ class Companion:
         t, est = s.t_s, s.estimate
         if est.health != self._health:
             self._health_changed(est.health)
-        self.snap.dp_min_pa = self.core.model.dp_min(est.psi_rad)
+        self.dp_min_pa = self.core.model.dp_min(est.psi_rad)
         self.failsafes.update(t)
         path = self._mode.update(self, t) if self.armed else None
-        if est.health == Health.FAILED:
+        if est.health == FAILED:
             path = None
         r = self.record = self.core.step(t, est, s.dp_pa, path, self.failsafes.full_suction())
         hw.write(r.command, r.fan_rpm)
-        self.snap.take(s, r.fan.setpoint_pa, r.command, r.fan_rpm)
+        self._snap_of = (s, r.fan.setpoint_pa, r.command, r.fan_rpm)
         if self.log is not None:
             if self.log.due():
                 self.log.tick(r)
             if self.vehicle.mission.current != self.log.mode_item:
                 self._log_mode("mission item")
-        hw.step(1.0 / self.params.ctrl_rate_hz)
+        hw.step(self._dt_s)
         return r
 
     def _health_changed(self, health: Health) -> None:
@@ -355,14 +357,14 @@ class Companion:
         again, see ``idle``). Nothing stateful is advanced, so the run stays repeatable."""
         s = self.sample = self.hw.read()
         psi = s.estimate.psi_rad
-        self.snap.dp_min_pa = self.core.model.dp_min(psi)
+        self.dp_min_pa = self.core.model.dp_min(psi)
         self.failsafes.update(s.t_s)
         sp, _ = self.core.suction.setpoint(psi)
         if self.record is not None:
             cmd, fan = self.record.command, self.record.fan_rpm
         else:  # before the first tick the fan holds what the hardware started with: show the hold
             cmd, fan = TrackCommand(s.t_s, 0.0, 0.0), self.core.suction.initial_fan_rpm(sp)
-        self.snap.take(s, sp, cmd, fan)
+        self._snap_of = (s, sp, cmd, fan)
 
     def safe_state(self) -> None:
         """Tracks stopped, fan at the holding set-point (or what it holds now, if more)."""

@@ -59,6 +59,8 @@ class Failsafes:
 
     def update(self, now: float) -> None:
         for fs in self.items:
+            if fs.since is None and not fs.active and not fs.trigger():
+                continue  # the common case, every control period: nothing holds, nothing to clear
             ev = fs.update(now)
             if ev:
                 self._n_active += 1 if ev == "triggered" else -1
@@ -112,7 +114,7 @@ FAILSAFES: tuple[FailsafeSpec, ...] = (
                  on_hardware_time=False),
     FailsafeSpec("ekf", "estimator unhealthy", lambda v: v.sample.estimate.health == Health.FAILED,
                  "fs_persist_s", "fs_ekf_action"),
-    FailsafeSpec("suction", "suction below dp_min", lambda v: v.sample.dp_pa < v.snap.dp_min_pa,
+    FailsafeSpec("suction", "suction below dp_min", lambda v: v.sample.dp_pa < v.dp_min_pa,
                  "fs_dp_persist_s", "fs_dp_action"),
 )
 

@@ -13,7 +13,7 @@ Signs follow docs/model.md section 1: body x forward, y left; track 1 left
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import brentq
@@ -26,10 +26,10 @@ from companion.params import Params
 _GL_Z, _GL_W = (tuple(float(v) for v in a) for a in np.polynomial.legendre.leggauss(16))
 
 # --- the model ------------------------------------------------------------------------------
-@dataclass(frozen=True, slots=True)
-class ReducedDynamics:
+class ReducedDynamics(NamedTuple):
     """M_bar v_dot + C_bar v + F1_bar + F2_bar + G_bar + S_bar = B_bar tau (2x2 and 2-vectors,
-    as nested tuples). S_bar is the seal drag the paper leaves out."""
+    as nested tuples). S_bar is the seal drag the paper leaves out. A NamedTuple: built every
+    control period, and a frozen dataclass costs 0.8 us more to build (1.16 against 0.38 us)."""
     M: tuple[tuple[float, float], tuple[float, float]]
     C: tuple[tuple[float, float], tuple[float, float]]
     F1: tuple[float, float]

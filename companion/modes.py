@@ -105,15 +105,16 @@ class Auto(_Driving):
             v.mission.state = STATE_PAUSED
 
     def update(self, v: Companion, t: float) -> Reference | None:
-        plan, ms = v.plan, v.mission
+        plan = v.plan
         if plan is not None and plan.item_end_s:
+            ms = v.mission
             for seq in plan.items_done(t, v.reported):
                 v.reported.add(seq)
                 ms.send_reached(seq)
                 if seq + 1 < len(v.items):
                     ms.current = seq + 1
                 ms.send_current()
-        return super().update(v, t)
+        return _Driving.update(self, v, t)
 
     def finish(self, v: Companion) -> None:
         ms = v.mission

@@ -59,12 +59,20 @@ class DrivableReference:
         mode = model.p.sideslip_learning
         self.learn = mode == "on" or (mode == "auto" and vy_is_measured)
         self._tables: dict[tuple[float, float], list[float]] = {}
+        self._last_vw, self._last_tab = (math.nan, math.nan), []
         self._crabs: dict[tuple[float, float], float] = {}
         self._last_crab: tuple[float, float] | None = None  # (course, offset) of the last straight
         self._params_key = tuple(model.p.as_dict().items())
         self._s0_bias = 0.0  # learnt error of the model's s0 (m), measured minus model
 
     def _table(self, v: float, w: float) -> list[float]:
+        if v == self._last_vw[0] and w == self._last_vw[1]:  # the same twist as last tick
+            return self._last_tab
+        self._last_vw = (v, w)
+        self._last_tab = self._table_for(v, w)
+        return self._last_tab
+
+    def _table_for(self, v: float, w: float) -> list[float]:
         key = (round(v, 9), round(w, 9))
         tab = self._tables.get(key)
         if tab is None:

@@ -167,3 +167,11 @@ def resolve(params_like: Any = None, **overrides: Any) -> Params:
     else:
         base = Params(**{n: getattr(params_like, n) for n in names if hasattr(params_like, n)})
     return base.replace(**overrides) if overrides else base
+
+
+def waiting_for_restart(running: Params | None, new: Params) -> list[str]:
+    """The estimator's parameters whose new value waits for a restart: the estimator is built
+    once, with derived constants, from ``running`` (None: no estimator, nothing waits)."""
+    if running is None:
+        return []
+    return [s.name for s in ESTIMATOR_SPECS if getattr(running, s.name) != getattr(new, s.name)]

@@ -56,6 +56,8 @@ from sitl.plant_layout import (A_AXP, A_AYP, A_CNT, A_EV_DET, A_EV_SLID, A_EV_TI
                                P_L, P_LEAKA, P_LEAKWL, P_M, P_MOTTAU, P_MU, P_MUD, P_MUDT, P_MUF,
                                P_MUT, P_OMMAX, P_R, _EVENT_IDX, pack_params)
 
+assert _EVENT_IDX == tuple(range(A_EV_TIP, A_EV_SLID + 1)), "Plant.events reads the slots as one slice"
+
 N_SEAL = 24  # elements around the seal ring; 24 puts the ring's yaw moment within ~0.5 %
 # of the continuous integral at negligible cost (~8 exps more than 16).
 
@@ -179,8 +181,10 @@ class Plant:
     def events(self) -> dict[str, float]:
         """{name: sim time it first happened} for the events that have happened (what each
         means: sitl/plant_kernel.py's _events)."""
-        return {n: float(self._aux[i]) for n, i in zip(EVENT_NAMES, _EVENT_IDX)
-                if self._aux[i] >= 0.0}
+        times = self._aux[A_EV_TIP:A_EV_SLID + 1].tolist()  # the three event slots, in order
+        if max(times) < 0.0:  # nothing happened: the common case, asked every control period
+            return {}
+        return {n: t for n, t in zip(EVENT_NAMES, times) if t >= 0.0}
 
     @property
     def out(self) -> np.ndarray:

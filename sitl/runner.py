@@ -67,12 +67,15 @@ class _Series:
     def __init__(self) -> None:
         self.rows: list[tuple] = []
 
-    def add(self, *row) -> None:
-        self.rows.append(row)
-
     def arrays(self) -> dict[str, np.ndarray]:
         cols = list(zip(*self.rows)) if self.rows else [()] * len(self.NAMES)
         return {n: np.array(c, dtype=float) for n, c in zip(self.NAMES, cols)}
+
+
+def _log_truth(log: McapLog, t: float, tr, tracking: tuple) -> None:
+    log.write("/truth", t, [getattr(tr, f) for f in TRUTH_FIELDS])
+    log.write_pose(t, tr.x_m, tr.y_m, tr.psi_rad)
+    log.write("/tracking", t, tracking)
 
 
 @dataclass
@@ -96,30 +99,37 @@ def fly(app: Companion, hw, scenario: Scenario, log: McapLog | None = None) -> F
     est = getattr(hw, "estimator", None)
     series, est_m = _Series(), EstimatorMetrics() if est is not None else None
     model, last_ref, ended_by = app.core.model, None, None
+    # Bound once: this loop is the run's hot path (bench/bench_core_speed.py).
+    tick, new_events, add, at = app.tick, hw.new_events, series.rows.append, scenario.trajectory.at
+    dp_min, has_fan, can_lose = model.dp_min, hasattr(hw.read_truth, "fan_rpm"), hasattr(hw, "lost")
+    # in truth mode the estimate is the truth: its errors and dp_min are the metrics' own
+    truth_is_estimate = est is None and getattr(hw, "health_override", None) is None
     wall0 = time.perf_counter()
     for _ in range(n_ticks):
-        r = app.tick()
+        r = tick()
         tr = hw.read_truth
-        ref = last_ref = r.reference or last_ref or scenario.trajectory.at(r.t_s)
-        ex, ey, epsi = tracking_errors(tr, ref)  # the truth has the pose fields an estimate has
-        dp_min_true = model.dp_min(tr.psi_rad)
-        series.add(r.t_s, ex, ey, epsi, tr.dp_pa, dp_min_true, r.fan.setpoint_pa,
-                   getattr(tr, "fan_rpm", math.nan), r.command.saturated)
+        if truth_is_estimate and r.errors is not None:  # the controller's errors are the truth's
+            e, dp_min_true = r.errors, r.dp_min_pa
+            ex, ey, epsi, last_ref = e.ex_m, e.ey_m, e.epsi_rad, r.reference
+        else:
+            ref = last_ref = r.reference or last_ref or at(r.t_s)
+            ex, ey, epsi = tracking_errors(tr, ref)  # the truth has the pose fields an estimate has
+            dp_min_true = dp_min(tr.psi_rad)
+        add((r.t_s, ex, ey, epsi, tr.dp_pa, dp_min_true, r.fan.setpoint_pa,
+             tr.fan_rpm if has_fan else math.nan, r.command.saturated))
         if est_m is not None:
             est_m.add(r.estimate, tr, est.covariance)
         if log and app.log.logged:
-            log.write("/truth", r.t_s, [getattr(tr, f) for f in TRUTH_FIELDS])
-            log.write_pose(r.t_s, tr.x_m, tr.y_m, tr.psi_rad)
-            log.write("/tracking", r.t_s, (ex, ey, epsi, tr.dp_pa, dp_min_true))
-        new = hw.new_events()
-        for name, te in new:
-            app.events.append((te, "error", name))
-            if log:
-                log.event(te, f"plant event: {name}", "error")
+            _log_truth(log, r.t_s, tr, (ex, ey, epsi, tr.dp_pa, dp_min_true))
+        new = new_events()
         if new:
+            for name, te in new:
+                app.events.append((te, "error", name))
+                if log:
+                    log.event(te, f"plant event: {name}", "error")
             ended_by = new[0][0]
             break
-        if getattr(hw, "lost", False):  # a simulator process gone: nothing more to fly
+        if can_lose and hw.lost:  # a simulator process gone: nothing more to fly
             ended_by = "lost"
             break
     return Flight(series, est_m, refused, ended_by, time.perf_counter() - wall0)

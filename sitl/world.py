@@ -79,6 +79,9 @@ class SimWorld:
 
     def new_events(self) -> list[tuple[str, float]]:
         """Plant events (detached, tipped, slid) not reported before, with their times."""
-        new = [(name, te) for name, te in self.plant.events.items() if name not in self._seen]
+        events = self.plant.events
+        if not events:
+            return []
+        new = [(name, te) for name, te in events.items() if name not in self._seen]
         self._seen.update(name for name, _ in new)
         return new

@@ -76,8 +76,8 @@ def test_shutdown_leaves_the_robot_safe_tracks_stopped_fan_holding():
     assert app.hw.cmd[0] != 0.0 or app.hw.cmd[1] != 0.0  # it was driving
     app.safe_state()
     assert app.hw.cmd[0] == 0.0 and app.hw.cmd[1] == 0.0
-    sp, _ = app.suction.setpoint(app.hw.read().estimate.psi_rad)
-    assert app.hw.cmd[2] >= app.suction.initial_fan_rpm(sp) - 1e-9  # the fan keeps the robot on
+    sp, _ = app.core.suction.setpoint(app.hw.read().estimate.psi_rad)
+    assert app.hw.cmd[2] >= app.core.suction.initial_fan_rpm(sp) - 1e-9  # the fan keeps the robot on
     assert not app.armed and app.mode is modes.HOLD
     app.close()
 
