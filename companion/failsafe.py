@@ -56,6 +56,7 @@ class Failsafes:
         self.items = items
         self.on_event = on_event
         self._n_active = 0  # kept by update(): full_suction() is asked every control period
+        self.fired: set[str] = set()  # the names of those that triggered, ever
 
     def update(self, now: float) -> None:
         for fs in self.items:
@@ -64,6 +65,8 @@ class Failsafes:
             ev = fs.update(now)
             if ev:
                 self._n_active += 1 if ev == "triggered" else -1
+                if ev == "triggered":
+                    self.fired.add(fs.name)
                 self.on_event(fs, ev)
 
     @property

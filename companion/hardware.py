@@ -27,8 +27,14 @@ class Hardware(Protocol):
     #: companion's loop paces itself on the wall clock, and step() returns at once.
     lockstep: bool
 
-    # Optional: keepalive() -- called about every 0.25 s while a lockstep companion holds
-    # simulated time still (companion/app.py), so a simulator does not take it for gone.
+    # Optional:
+    # - keepalive(): called about every 0.25 s while a lockstep companion holds simulated
+    #   time still (companion/scheduler.py), so a simulator does not take it for gone;
+    # - vy_is_measured: the estimate's lateral speed is a measurement of the sideslip (a
+    #   simulator's truth), default False (companion/trajectory.py DrivableReference);
+    # - estimator: the estimator aboard (its health reasons, its parameters' restart check);
+    # - a simulator's read_truth (the truth at the last read) and new_events() (plant events
+    #   since last asked), which `sitl run` and the lockstep check judge a flight by.
 
     def now(self) -> float:
         """Hardware time, s."""

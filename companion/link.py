@@ -54,9 +54,8 @@ class LocalLink:
                  log: Callable[[str, str], None] = lambda sev, text: None, **_kw) -> None:
         self.store, self.log = store, log
         self.mav = mavlink.MAVLink(None)
-        self.sent = 0
         self.mission = MissionProtocol(
-            self.mav, params=lambda: store.params, clock=clock, send=self._drop,
+            self.mav, params=lambda: store.params, clock=clock, send=lambda msg: None,
             statustext=lambda sev, text: None, home_item=lambda: self.home_item,
             upload_refusal=core.upload_refusal, on_stored=core.mission_stored,
             on_set_current=core.set_current)
@@ -64,9 +63,6 @@ class LocalLink:
     @property
     def home_item(self) -> bool:
         return self.store.params.mav_autopilot == "ardupilot"
-
-    def _drop(self, msg) -> None:
-        self.sent += 1
 
     def heartbeat(self) -> None:
         pass

@@ -102,8 +102,8 @@ def fly(app: Companion, hw, scenario: Scenario, log: McapLog | None = None) -> F
     # Bound once: this loop is the run's hot path (bench/bench_core_speed.py).
     tick, new_events, add, at = app.tick, hw.new_events, series.rows.append, scenario.trajectory.at
     dp_min, has_fan, can_lose = model.dp_min, hasattr(hw.read_truth, "fan_rpm"), hasattr(hw, "lost")
-    # in truth mode the estimate is the truth: its errors and dp_min are the metrics' own
-    truth_is_estimate = est is None and getattr(hw, "health_override", None) is None
+    # with no estimator the estimate is the truth's pose: its errors and dp_min are the metrics'
+    truth_is_estimate = est is None
     wall0 = time.perf_counter()
     for _ in range(n_ticks):
         r = tick()
@@ -162,8 +162,7 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
     if f.estimator is not None:
         m.update(f.estimator.summary(1.0 / p.ctrl_rate_hz, hw.estimator.stats))
         m["estimator_events"] = [f"{te:.2f} s: {msg}" for te, msg, _ in events if msg.startswith("estimator")]
-    m["failsafes"] = sorted({text.split()[1].rstrip(":") for _, text, _ in events
-                             if text.startswith("failsafe ") and not text.endswith("cleared")})
+    m["failsafes"] = sorted(app.failsafes.fired)
     m.update(sim_time_s=sim_time, wall_time_s=f.wall_s, speedup=sim_time / f.wall_s if f.wall_s > 0 else None)
     series_out = {k: v for k, v in s.items() if k != "saturated"} if keep_series else {}
     return RunResult(m, series_out, events, str(mcap_path) if mcap_path else None)
