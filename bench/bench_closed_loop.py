@@ -24,7 +24,8 @@ from companion.suction import SuctionController  # noqa: E402
 from companion.trajectory import DrivableReference, make_controller  # noqa: E402
 from sitl import scenario  # noqa: E402
 from sitl.plant import Plant  # noqa: E402
-from sitl.runner import run, truth_estimate  # noqa: E402
+from companion.hardware import ideal_estimate  # noqa: E402
+from sitl.runner import run  # noqa: E402
 
 
 def speed(name: str, controller: str, log: bool, repeat: int, estimator: str = "truth") -> tuple[float, float]:
@@ -53,7 +54,7 @@ def split(name: str) -> dict[str, float]:
     acc = {"plant.truth": 0.0, "reference": 0.0, "flct": 0.0, "suction": 0.0, "plant.step": 0.0}
     pc = time.perf_counter
     for _ in range(n):
-        t0 = pc(); tr = plant.truth(); est = truth_estimate(tr)
+        t0 = pc(); tr = plant.truth(); est = ideal_estimate(tr, "truth")
         t1 = pc(); ref = drivable(scn.trajectory.at(tr.t_s), est)
         t2 = pc(); cmd, _ = ctrl.update(est, ref, tr.dp_pa)
         t3 = pc(); fan = suc.update(tr.t_s, est.psi_rad, tr.dp_pa, cmd, ctrl.last_accel_demand, est.v_mps,

@@ -11,7 +11,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
-from common.messages import StateEstimate, TrackCommand
+from common.messages import Health, StateEstimate, TrackCommand
+
+
+def ideal_estimate(tr, mode: str) -> StateEstimate:
+    """A simulator's truth as the controllers may read it (parameter ``estimator``).
+
+    'truth' is what an ideal estimator of the sensed states could give: position (UWB), heading
+    and yaw rate (IMU), forward speed (encoders) exact; the lateral speed, which no sensor
+    aboard measures (the EKF draws it from its sideslip model), unknown (NaN). 'oracle' adds
+    the plant's own lateral speed: for comparisons only, a robot cannot have it."""
+    vy = tr.vy_mps if mode == "oracle" else float("nan")
+    return StateEstimate(tr.t_s, tr.x_m, tr.y_m, tr.psi_rad, tr.vx_mps, tr.psi_dot_rps, Health.OK,
+                         vy_mps=vy)
 
 
 @dataclass(slots=True)
@@ -31,7 +43,8 @@ class Hardware(Protocol):
     # - keepalive(): called about every 0.25 s while a lockstep companion holds simulated
     #   time still (companion/scheduler.py), so a simulator does not take it for gone;
     # - vy_is_measured: the estimate's lateral speed is a measurement of the sideslip (a
-    #   simulator's truth), default False (companion/trajectory.py DrivableReference);
+    #   simulator's oracle, estimator='oracle'), default False (companion/trajectory.py
+    #   DrivableReference);
     # - estimator: the estimator aboard (its health reasons, its parameters' restart check);
     # - a simulator's read_truth (the truth at the last read) and new_events() (plant events
     #   since last asked), which `sitl run` and the lockstep check judge a flight by.

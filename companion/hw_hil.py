@@ -41,7 +41,7 @@ from dataclasses import dataclass
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-from companion.hardware import HardwareSample  # noqa: E402
+from companion.hardware import HardwareSample, ideal_estimate  # noqa: E402
 from common.messages import (EncoderMeasurement, Health, ImuMeasurement, PressureMeasurement,  # noqa: E402
                                 StateEstimate, TrackCommand, TrueState, UwbMeasurement)
 from companion.params import Params  # noqa: E402
@@ -154,7 +154,7 @@ class HilHardware:
         self.steps = 0
         self._t = 0.0
         self.use_ekf = p.estimator == "ekf"
-        self.vy_is_measured = not self.use_ekf  # the simulator's truth carries the real sideslip
+        self.vy_is_measured = p.estimator == "oracle"  # only the oracle carries the real sideslip
         self._events_told = 0
         self._fresh = False
         self._est: StateEstimate | None = None
@@ -274,8 +274,7 @@ class HilHardware:
             for rec in self.records:
                 if isinstance(rec, PressureMeasurement):
                     self.gauge_pa = rec.dp_pa
-            self._est = StateEstimate(tr.t_s, tr.x_m, tr.y_m, tr.psi_rad, tr.vx_mps, tr.psi_dot_rps,
-                                      Health.OK, vy_mps=tr.vy_mps)
+            self._est = ideal_estimate(tr, self.p.estimator)
 
     def read(self) -> HardwareSample:
         self._update()

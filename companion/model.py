@@ -19,6 +19,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from companion import skid
+from companion.safe_pressure import dp_min_conditions
 from companion.wong import TRACTION_USE_MAX, slip_for_force, track_force
 from companion.params import Params
 
@@ -312,36 +313,8 @@ class RobotModel:
     # --- minimum safe pressure (section 5, eq. 35) ------------------------------------------
     def dp_min_conditions(self, psi: float, gamma: float | None = None, a: float | None = None,
                           form: str | None = None) -> dict[str, float]:
-        """Each condition of eq. 35 (Pa) at heading psi, inclination gamma (rad) and
-        longitudinal acceleration a (m/s^2, default a_max_g g). ``form`` 'summed' (paper)
-        or 'per_track' for the traction and braking conditions."""
-        p = self.p
-        gamma = self.gamma if gamma is None else gamma
-        a = p.a_max_g * p.g if a is None else a
-        form = p.dp_min_form if form is None else form
-        G, Ap, ks, H, B, l, m = self.G, self.Ap, self.k_s, self.H, self.B, self.l, self.m
-        mu, mu_f, mu_t, mud, mudt = self.mu, self.mu_f, self.mu_t, self.mu_delta, self.mu_delta_t
-        cg, sg = math.cos(gamma), math.sin(gamma)
-        cp, sp = math.cos(psi), math.sin(psi)
-        n = p.n_support
-        tip_lat = 2.0 * G * H * cg * abs(cp) / B
-        out = {
-            "slip": (G * cg + mu * G * sg) / ((mu + mud / ks) * Ap),
-            "tipping": (G * sg + tip_lat + 6.0 * (n - 1) / ((n + 1) * l) * G * H * cg * abs(sp)) / Ap,
-            "steering": (G * cg * abs(cp) + mu_t * G * sg) / ((mu_t + mudt / ks) * Ap),
-        }
-        if form == "summed":
-            out["traction"] = (m * a + G * cg * sp + (mu - mu_f) * G * sg) / ((mu - mu_f - mud / ks) * Ap)
-            out["braking"] = (m * a - G * cg * sp + (mu + mu_f) * G * sg) / ((mu + mu_f + mud / ks) * Ap)
-        else:
-            # Straight motion: the yaw balance F1 - R1 = F2 - R2 leaves the lighter track
-            # (2 F_N,light = Fp - X, X = G sin(gamma) + 2 G H cos(gamma) |cos psi| / B) with
-            # (ma + G cos(gamma) sin(psi) + seal drag) / 2 + R_light, so
-            # (mu - mu_f)(Fp - X) >= ma + G cos(gamma) sin(psi) + mu_delta Fp / k_s; braking mirrors.
-            x = G * sg + tip_lat
-            out["traction"] = (m * a + G * cg * sp + (mu - mu_f) * x) / ((mu - mu_f - mud / ks) * Ap)
-            out["braking"] = (m * a - G * cg * sp + (mu + mu_f) * x) / ((mu + mu_f + mud / ks) * Ap)
-        return out
+        """Each condition of eq. 35 (Pa): companion/safe_pressure.py."""
+        return dp_min_conditions(self, psi, gamma, a, form)
 
     def dp_min(self, psi: float, gamma: float | None = None, a: float | None = None,
                form: str | None = None) -> float:

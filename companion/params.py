@@ -36,6 +36,17 @@ COMPANION_SPECS = register((
        "sideslip of a skid turn is least predictable (paper circle: settling 30.7 -> 7.5 s for "
        "6% more fan effort, docs/design.md). 'off': the set-point rule alone (the paper's). Ours.",
        ("mean", "off")),
+    param("dp_min_steering", "balance", "-", None, None, "safety",
+       "Reading of dp_min's steering condition. 'balance': (G cos(gamma) |cos psi| + mu_t G "
+       "sin(gamma)) / ((mu_t + mu_delta_t/k_s) Ap), from the lateral balance the paper writes "
+       "before it (eq. 33, F1' + F2' = G cos(gamma) cos(psi) + m a_y). 'printed': eq. 34-35 as "
+       "printed, G cos(gamma) |sin psi| / ((mu + mu_delta/k_s) Ap), which vanishes heading "
+       "sideways where the lateral load is largest. Ours: 'balance' (docs/reproduction.md, "
+       "readings of the paper).", ("balance", "printed")),
+    param("dp_min_tipping", "derived", "-", None, None, "safety",
+       "Reading of dp_min's lengthwise tipping term. 'derived': 6(n-1)/((n+1) l), from the "
+       "support-wheel load of eq. 31 times 2n; 'printed': 2(n-1)/((n+1) l) as eq. 32 and 35 "
+       "print it. Ours: 'derived'.", ("derived", "printed")),
     param("traction_margin", 1.25, "-", 1.0, 10.0, "safety",
        "With pressure_setpoint='traction': factor on the pressure the traction asked now needs "
        "(the paper's Ks = 2 stays on the static conditions). Chosen: covers the one-tick lag "
@@ -62,13 +73,27 @@ COMPANION_SPECS = register((
        "'prose' (consistent with the text of 3.2.2). Default chosen by measurement "
        "(docs/reproduction.md).", ("printed", "transposed", "prose")),
     param("fuzzy_ey_range_m", 0.05, "m", 1e-3, 5.0, "control",
-       "|ey| at which the lateral error is fully 'big' (NB/PB). Chosen: the paper's 0.2 m offset."),
+       "|ey| at which the lateral error is fully 'big' (NB/PB). Chosen: the paper gives no "
+       "membership functions as numbers (its Fig. 8); 0.05 m, a quarter of its 0.2 m starting "
+       "offset, so the scheduler moves over the last part of the approach (measured against "
+       "0.2 m in docs/reproduction.md)."),
     param("fuzzy_epsi_range_deg", 30.0, "deg", 0.1, 180.0, "control",
-       "|e_psi| at which the heading error is fully 'big'. Chosen."),
+       "|e_psi| at which the heading error is fully 'big'. Chosen (no number in the paper)."),
+    param("reference_heading", "drivable", "-", None, None, "control",
+       "Heading the controllers are asked to hold. 'drivable': the path's tangent plus the "
+       "sideslip a skid-steered robot has on the wall (on arcs the heading at which its centre "
+       "moves along the path, on straights the crab under its weight), companion/trajectory.py. "
+       "'path': the tangent itself, as the paper's eq. 38-39. Ours.", ("drivable", "path")),
     param("sideslip_learning", "auto", "-", None, None, "control",
-       "Correct the drivable reference's model s0 from the estimate's vy (companion/trajectory.py): "
-       "'auto' only where vy is measured independently of the sideslip model (the truth in SITL; "
-       "the EKF's vy comes from that model), 'on', 'off'.", ("auto", "on", "off")),
+       "Correct the drivable reference's model s0 from the estimate's lateral speed vy "
+       "(companion/trajectory.py): 'auto' only where vy is measured independently of the "
+       "sideslip model (estimator='oracle' in SITL: no sensor aboard gives it; the EKF's vy "
+       "comes from that model), 'on' whenever vy is known, 'off' (the paper). Ours.",
+       ("auto", "on", "off")),
+    param("twist_feedback", "on", "-", None, None, "control",
+       "FLCT's twist-error feedback on the track speed targets (twist_Kfb, twist_Ki): 'on', or "
+       "'off' for the paper's FLCT, which sets the speeds from the slip inversion alone. Ours.",
+       ("on", "off")),
     param("twist_Kfb", 0.5, "-", 0.0, 100.0, "control",
        "Proportional twist-error feedback on the track speed targets (beyond the paper, see "
        "companion/trajectory.py). 0 = the paper's FLCT."),
@@ -99,8 +124,10 @@ COMPANION_SPECS = register((
        "Rate of the numeric series in a run's MCAP log (events are logged when they happen). "
        "Chosen: 50 Hz resolves the sprocket loop's 50 ms lag; logging costs time per message."),
     param("estimator", "ekf", "-", None, None, "sim",
-       "What the controllers see: 'ekf' the estimator fed by the sensor models, 'truth' the "
-       "plant's true state (for comparison).", ("truth", "ekf")),
+       "What the controllers see: 'ekf' the estimator fed by the sensor models; 'truth' what an "
+       "ideal estimator of the sensed states gives (the plant's true pose, speed and yaw rate; "
+       "the lateral speed, which no sensor aboard measures, unknown); 'oracle' the plant's "
+       "whole state, the lateral speed included (for comparison only).", ("truth", "ekf", "oracle")),
     # --- MAVLink vehicle endpoint (companion/mavlink/) ----------------------------------
     param("mav_sysid", 1, "-", 1, 255, "mavlink", "MAVLink system id of the vehicle (component id is always 1)."),
     param("mav_autopilot", "ardupilot", "-", None, None, "mavlink",

@@ -58,6 +58,8 @@ class DrivableReference:
         self.model = model
         mode = model.p.sideslip_learning
         self.learn = mode == "on" or (mode == "auto" and vy_is_measured)
+        # 'path': the paper's reference, the path's own tangent (no sideslip, no crab)
+        self.path_heading = model.p.reference_heading == "path"
         self._tables: dict[tuple[float, float], list[float]] = {}
         self._last_vw, self._last_tab = (math.nan, math.nan), []
         self._crabs: dict[tuple[float, float], float] = {}
@@ -130,6 +132,8 @@ class DrivableReference:
         return off
 
     def __call__(self, ref: Reference, est: StateEstimate | None = None) -> Reference:
+        if self.path_heading:
+            return ref
         if ref.v_mps <= 0.0:
             last = self._last_crab
             if ref.psi_dot_rps == 0.0 and last is not None and ref.psi_rad == last[0]:
@@ -151,7 +155,8 @@ class DrivableReference:
         a = u - k
         offset = tab[k] + a * (tab[k + 1] - tab[k])
         slope = (tab[k + 1] - tab[k]) * n / (2.0 * math.pi)  # d(offset)/d(course)
-        if self.learn and est is not None and abs(est.psi_dot_rps) > 0.25 * abs(ref.psi_dot_rps):
+        if (self.learn and est is not None and abs(est.psi_dot_rps) > 0.25 * abs(ref.psi_dot_rps)
+                and math.isfinite(est.vy_mps)):  # an estimate that does not know vy teaches nothing
             # The model's sideslip misses the coupling of traction and lateral friction in a
             # skid turn (a few degrees where the tracks brake or pull hard). Measure the
             # centre-of-rotation shift s0 = vy / psi_dot and learn the model's error in it
@@ -224,6 +229,8 @@ class FLCT:
         self._s0_prev: float | None = None  # skid-turn warm starts
         self._a1 = self._a2 = 0.0
         self.last_accel_demand = 0.0  # longitudinal acceleration asked (m/s^2), for the suction
+        on = p.twist_feedback == "on"  # 'off': the paper's FLCT, speeds from the slip inversion alone
+        self._kfb, self._ki = (p.twist_Kfb, p.twist_Ki) if on else (0.0, 0.0)
 
     def reset(self) -> None:
         for f in (*self._ev_rate, self._s0_rate):
@@ -299,8 +306,8 @@ class FLCT:
         # (twist_Kfb) and integrally (twist_Ki, frozen while saturated).
         i1, sat1 = mdl.slip_for_force(f1, fn1)
         i2, sat2 = mdl.slip_for_force(f2, fn2)
-        v_t = v_d + p.twist_Kfb * e_v + p.twist_Ki * self._z_v
-        w_t = w_d + p.twist_Kfb * e_w + p.twist_Ki * self._z_w
+        v_t = v_d + self._kfb * e_v + self._ki * self._z_v
+        w_t = w_d + self._kfb * e_w + self._ki * self._z_w
         # In a turn the tracks' slip follows the Coulomb skid law (slip length a_k, slip speed
         # a_k w): the larger of it and Wong's straight-line slip sets the sprocket speed.
         fade_t = math.tanh(abs(w_t) / p.s0_reg_rps)
@@ -308,7 +315,7 @@ class FLCT:
         om2 = _turn_sprocket_speed(v_t + hb * w_t, i2, self._a2 * w_t * fade_t, p.r)
         lim = p.motor_omega_max_rps
         sat = sat1 or sat2 or abs(om1) > lim or abs(om2) > lim
-        if not sat:
+        if not sat and self._ki > 0.0:
             self._z_v = _clip(self._z_v + e_v * dt, p.twist_int_max / max(p.twist_Ki, 1e-9))
             self._z_w = _clip(self._z_w + e_w * dt, p.twist_int_max / max(p.twist_Ki, 1e-9) / hb)
         cmd = TrackCommand(est.t_s, _clip(om1, lim), _clip(om2, lim), f1, f2, sat)

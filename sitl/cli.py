@@ -1,13 +1,14 @@
 """`sitl`: run the wall-climbing robot in simulation.
 
     sitl list                                  shipped scenarios
-    sitl run SCENARIO [--controller flct|pid] [--set name=value ...] [--json] [--mcap PATH]
+    sitl run SCENARIO [--controller flct|pid] [--preset paper|ours] [--set name=value ...] [--json] [--mcap PATH]
     sitl compare SCENARIO... [--set ...] [--json]   FLCT and PID side by side
     sitl params                                the parameter table (name, default, unit, range)
     sitl report [--out docs/reproduction.md]   the reproduction report of the paper's scenarios
     sitl review LOG.mcap [--compare LOG2 ...] [--out DIR] [--json]   review a log: metrics, events, plots
     sitl serve [...]                           SITL as its own process (`sitl serve --help`)
     sitl mission [--plan NAME ...]             the main job end to end (`sitl mission --help`)
+    sitl tune flct|pid [--rules R] [--samples N] [--write]   random search over gains (`sitl tune --help`)
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import sys
 from pathlib import Path
 
 from companion.params import Params, describe_table
+from companion.presets import PRESETS
 from sitl import tables
 
 DEFAULT_LOG_DIR = Path("runs")
@@ -42,7 +44,7 @@ def format_table(results: list[dict]) -> str:
 
 def _params_for(scn, args, controller: str | None) -> Params:
     base = Params.from_toml(args.params) if getattr(args, "params", None) else None
-    p = scn.make_params(base)
+    p = scn.make_params(base, getattr(args, "preset", None))
     if controller:
         p = p.replace(controller=controller)
     return p.with_assignments(args.set or [])
@@ -117,6 +119,9 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--set", action="append", metavar="NAME=VALUE",
                         help="override a parameter (repeatable); `sitl params` lists them")
         sp.add_argument("--params", metavar="FILE.toml", help="parameter overrides from a TOML file")
+        sp.add_argument("--preset", choices=tuple(PRESETS),
+                        help="named configuration of the controllers: 'paper' (the paper's, as printed) "
+                             "or 'ours' (the defaults); companion/presets.py lists what differs")
         sp.add_argument("--json", action="store_true", help="print metrics as JSON")
         sp.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
 
@@ -143,6 +148,9 @@ def build_parser() -> argparse.ArgumentParser:
                         add_help=False)
     sv.add_argument("rest", nargs=argparse.REMAINDER)
     sv.set_defaults(func=lambda a: _delegate(DELEGATED["serve"], a.rest))
+    tu = sub.add_parser("tune", help="random search over controller gains (`sitl tune --help`)", add_help=False)
+    tu.add_argument("rest", nargs=argparse.REMAINDER)
+    tu.set_defaults(func=lambda a: _delegate(DELEGATED["tune"], a.rest))
     mj = sub.add_parser("mission", help="the main job: SITL + companion processes, a ground station flies a plan",
                         add_help=False)
     mj.add_argument("rest", nargs=argparse.REMAINDER)
@@ -155,7 +163,7 @@ def _delegate(module: str, argv: list[str]) -> int:
     return importlib.import_module(module).main(argv)
 
 
-DELEGATED = {"serve": "sitl.sitl_process", "mission": "sitl.mission_job"}
+DELEGATED = {"serve": "sitl.sitl_process", "mission": "sitl.mission_job", "tune": "sitl.tuning"}
 
 
 def main(argv: list[str] | None = None) -> int:

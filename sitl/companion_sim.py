@@ -16,19 +16,13 @@ import math
 import sys
 
 from companion.app import Companion
-from companion.hardware import HardwareSample
+from companion.hardware import HardwareSample, ideal_estimate
 from companion.mavlink.params_protocol import ParamStore
-from common.messages import Health, PressureMeasurement, StateEstimate, TrackCommand
+from common.messages import Health, PressureMeasurement, TrackCommand
 from companion.params import Params
 from estimator.ekf import Estimator
 from mission.reference import Pose
 from sitl.world import SimWorld
-
-
-def truth_estimate(tr) -> StateEstimate:
-    """What a perfect estimator would say: the plant's true pose and twist."""
-    return StateEstimate(tr.t_s, tr.x_m, tr.y_m, tr.psi_rad, tr.vx_mps, tr.psi_dot_rps, Health.OK,
-                         vy_mps=tr.vy_mps)
 
 
 class SimHardware:
@@ -39,9 +33,9 @@ class SimHardware:
         self.p = p
         self.world = SimWorld(p, Pose(x_m, y_m, psi_rad), wire=wire)
         self.use_ekf = p.estimator == "ekf"
-        #: in truth mode the estimate's lateral speed is the plant's own (a measurement of the
-        #: sideslip); the EKF's is drawn from its model (companion/trajectory.py says why it matters)
-        self.vy_is_measured = not self.use_ekf
+        #: only the oracle gives the plant's own lateral speed (a measurement of the sideslip);
+        #: the EKF's is drawn from its model (companion/trajectory.py says why it matters)
+        self.vy_is_measured = p.estimator == "oracle"
         self.health_override: Health | None = None
         self.dp_bias_pa = 0.0
         self.gauge_pa = float("nan")
@@ -75,7 +69,7 @@ class SimHardware:
             if math.isfinite(self.gauge_pa):
                 dp = self.gauge_pa
         else:
-            est = truth_estimate(tr)
+            est = ideal_estimate(tr, self.p.estimator)
         if self.health_override is not None:
             est.health = self.health_override
         return HardwareSample(t, est, dp + self.dp_bias_pa)

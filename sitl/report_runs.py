@@ -1,14 +1,17 @@
 """The runs of the reproduction report: which scenarios, and how each is run and measured.
 
-Every run uses the current parameter defaults (plus the scenario's own overrides) with
-``estimator=truth``; :func:`run_case` adds the report's own measures to the runner's
-metrics, :func:`park` drives the plant directly for the below-threshold check.
+Every run uses the current parameter defaults (plus the scenario's own overrides and the
+report's) with ``estimator=truth`` unless its overrides say otherwise; :func:`run_case`
+adds the report's own measures to the runner's metrics, :func:`run_cases` runs many in
+parallel processes, :func:`park` drives the plant directly for the below-threshold check.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import tempfile
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,7 +23,6 @@ from companion.params import Params
 PAPER_SCENARIOS = ("paper_straight", "paper_circle", "exp_straight_004", "exp_straight_006",
                    "exp_curve_004", "exp_curve_006")
 QUICK_SCENARIOS = ("paper_straight", "paper_circle")
-RULE_SCENARIOS = ("paper_straight", "paper_circle")
 SUCTION_SCENARIOS = ("paper_straight", "paper_circle", "heading_up", "heading_down", "diagonal_up_45")
 CONTROLLERS = ("flct", "pid")
 CTRL_LABEL = {"flct": "FLCT", "pid": "PID"}
@@ -84,6 +86,36 @@ def run_case(name: str, controller: str = "flct", overrides: dict[str, Any] | No
         out.metrics["_tail_ey_max_m"] = float(np.max(np.abs(s["ey_m"][tail])))
         out.metrics["_tail_epsi_max_deg"] = float(np.degrees(np.max(np.abs(s["epsi_rad"][tail]))))
     return out
+
+
+@dataclass(frozen=True)
+class Case:
+    """One run of the report: a scenario, a controller, parameter overrides (sorted pairs, so
+    a case can key a dict), and whether its MCAP log is read back."""
+    scenario: str
+    controller: str = "flct"
+    overrides: tuple[tuple[str, Any], ...] = ()
+    with_log: bool = False
+
+    @classmethod
+    def of(cls, scenario: str, controller: str = "flct", overrides: dict[str, Any] | None = None,
+           with_log: bool = False) -> "Case":
+        return cls(scenario, controller, tuple(sorted((overrides or {}).items())), with_log)
+
+
+def _run(case: Case) -> Outcome:
+    return run_case(case.scenario, case.controller, dict(case.overrides), case.with_log)
+
+
+def run_cases(cases, workers: int | None = None) -> dict[Case, Outcome]:
+    """Run each distinct case once, in ``workers`` processes (default: the CPUs, or
+    WALLCLIMB_REPORT_WORKERS); results are independent of the worker count."""
+    todo = list(dict.fromkeys(cases))
+    n = workers or int(os.environ.get("WALLCLIMB_REPORT_WORKERS", 0)) or os.cpu_count() or 1
+    if n <= 1 or len(todo) <= 1:
+        return {c: _run(c) for c in todo}
+    with ProcessPoolExecutor(min(n, len(todo))) as pool:
+        return dict(zip(todo, pool.map(_run, todo, chunksize=1)))
 
 
 def read_paths(mcap_path: str | Path) -> tuple[dict[str, dict[str, np.ndarray]], int]:

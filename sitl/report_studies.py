@@ -1,88 +1,17 @@
-"""Sections 4-7 of the reproduction report: the rule bases of the gain scheduler, the
-suction set-point rules, the other shipped scenarios, and a parked robot below the minimum
-safe pressure."""
+"""Sections 8-10 of the reproduction report: the suction set-point rules, the other shipped
+scenarios, and a parked robot below the minimum safe pressure."""
 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 
-from companion.fuzzy_reference import RULE_NAMES
 from companion.params import Params
-from sitl.plots import render_surfaces
 from sitl.report_runs import (CONTROLLERS, CTRL_LABEL, PAPER_SCENARIOS, PARK_DURATION_S, PARK_FACTORS,
-                              PARK_HEADINGS_DEG, RULE_SCENARIOS, SUCTION_SCENARIOS, Outcome, park,
-                              run_case)
+                              PARK_HEADINGS_DEG, SUCTION_SCENARIOS, park, run_case)
 from sitl.report_verdicts import _less, flags, fmt
 from sitl.tables import markdown
-
-
-def _rank_key(outs: list[Outcome]) -> tuple:
-    """Order of merit of a rule base over some scenarios: more runs settled, then the
-    shorter summed settling time, then the lower summed post-settling lateral RMS."""
-    settled = [o for o in outs if o.get("settling_time_s") is not None]
-    return (-len(settled), sum(o.get("settling_time_s") for o in settled),
-            sum(o.get("lateral_rms_m") or 0.0 for o in settled))
-
-
-def section_rules(defaults: Params, figdir: Path, out_dir: Path, quick: bool) -> list[str]:
-    names = [defaults.fuzzy_rules] if quick else list(RULE_NAMES)
-    scns = RULE_SCENARIOS[:1] if quick else RULE_SCENARIOS
-    res = {(rb, s): run_case(s, "flct", {"fuzzy_rules": rb}) for rb in names for s in scns}
-    rows = []
-    for rb in names:
-        for s in scns:
-            o = res[(rb, s)]
-            rows.append([rb + (" (default)" if rb == defaults.fuzzy_rules else ""), s, flags(o),
-                         fmt(o.get("settling_time_s"), "{:.2f}"), fmt(o.get("overshoot_m"), "{:.4f}"),
-                         fmt(o.get("lateral_rms_m"), "{:.5f}"), fmt(o.get("heading_rms_deg"), "{:.3f}")])
-    lines = ["", "## 4. Rule bases of the gain scheduler", "",
-             "Table 1 of the paper can be read three ways (companion/rules/): as 'printed', "
-             "'transposed' (rows indexed by ey), and 'prose' (consistent with the text of 3.2.2). "
-             "FLCT with each, all else at the defaults:", "",
-             markdown(["rule base", "scenario", "run", "settling (s)", "overshoot (m)",
-                       "lateral RMS (m)", "heading RMS (deg)"], rows), ""]
-    ranked = sorted(names, key=lambda rb: _rank_key([res[(rb, s)] for s in scns]))
-    best = ranked[0]
-    crit = ("more runs settled, then the shorter summed settling time, then the lower summed "
-            "post-settling lateral RMS")
-    if len(names) == 1:
-        lines.append(f"The defaults use '{defaults.fuzzy_rules}' (quick mode: no comparison made).")
-    else:
-        tied = [rb for rb in ranked if _rank_key([res[(rb, s)] for s in scns]) ==
-                _rank_key([res[(best, s)] for s in scns])]
-        verdict = ("supports it" if defaults.fuzzy_rules in tied else
-                   f"does not support it: '{best}' ranks first")
-
-        def score(rb: str) -> str:
-            k = _rank_key([res[(rb, s)] for s in scns])
-            return f"{rb} ({-k[0]} settled, {k[1]:.2f} s summed)"
-
-        lines.append(f"The defaults use '{defaults.fuzzy_rules}'. Ranking by {crit} over "
-                     f"{', '.join(scns)}: {' > '.join(score(rb) for rb in ranked)}; the measurement "
-                     f"{verdict}.")
-        per = []
-        for s in scns:
-            bits = []
-            for label, key in (("settling", "settling_time_s"), ("overshoot", "overshoot_m"),
-                               ("lateral RMS", "lateral_rms_m"), ("heading RMS", "heading_rms_deg")):
-                vals = {rb: res[(rb, s)].get(key) for rb in names if res[(rb, s)].get(key) is not None}
-                if vals:
-                    lo = min(vals.values())
-                    bits.append(f"{label} {'/'.join(rb for rb in names if vals.get(rb) == lo)}")
-            per.append(f"{s}: " + ", ".join(bits))
-        lines.append("Best rule base per metric (lowest value among the runs that have one): "
-                     + "; ".join(per) + ".")
-    lines.append("")
-    if not quick:
-        lines += ["Gain surfaces of each rule base (reference Mamdani inference, in physical "
-                  "units at the default gain ranges):", ""]
-        for rb in names:
-            fp = render_surfaces(rb, figdir / f"rules_{rb}.png", params=defaults)
-            lines += [f"![gain surfaces, rule base {rb}]({fp.relative_to(out_dir).as_posix()})", ""]
-    return lines
 
 
 def section_suction(quick: bool) -> list[str]:
@@ -107,11 +36,11 @@ def section_suction(quick: bool) -> list[str]:
                      fmt(a.get("min_pressure_margin_pa"), "{:.0f}"), fmt(b.get("min_pressure_margin_pa"), "{:.0f}"),
                      flags(a), flags(b), fmt(a.get("settling_time_s"), "{:.2f}"),
                      fmt(b.get("settling_time_s"), "{:.2f}")])
-    lines = ["", "## 5. Suction set-point: the paper's rule against traction-based", "",
+    lines = ["", "## 8. Suction set-point: the paper's rule against traction-based", "",
              "'paper' holds Ks dp_min(psi) with the worst-case acceleration a_max at every instant; "
              "'traction' holds Ks times the pressure that covers the traction the trajectory "
              "controller asks for now (plus a reserve), never below the static conditions times Ks. "
-             "FLCT, all else at the defaults. The margin is dp - dp_min(psi) at a_max, so a "
+             "FLCT on the truth, all else at the defaults. The margin is dp - dp_min(psi) at a_max, so a "
              "negative margin under 'traction' means the pressure went below the paper's "
              "worst-case requirement; the flags say whether the robot actually slid.", "",
              markdown(["scenario", "mean set-point paper (Pa)", "mean set-point traction (Pa)",
@@ -159,9 +88,9 @@ def section_others(quick: bool) -> list[str]:
                 notes.append(f"- {n}, {CTRL_LABEL[c]}: {flags(o)}, "
                              + ("does not settle" if o.get("settling_time_s") is None else "settles")
                              + f"; {scn.description}.")
-    lines = ["", "## 6. The other shipped scenarios", "",
+    lines = ["", "## 9. The other shipped scenarios", "",
              "Inclined walls (gamma from the vertical: + overhang, - leaning back), other headings "
-             "and speed steps, at the defaults. 'FLCT faster' compares settling times.", "",
+             "and speed steps, at the defaults, on the truth. 'FLCT faster' compares settling times.", "",
              markdown(["scenario", "gamma (deg)", "FLCT run", "FLCT settling (s)", "FLCT lateral RMS (m)",
                        "FLCT min margin (Pa)", "PID run", "PID settling (s)", "PID lateral RMS (m)",
                        "PID min margin (Pa)", "FLCT faster"], rows), ""]
@@ -203,7 +132,7 @@ def section_below(defaults: Params, quick: bool) -> list[str]:
                 held_below.append(f"{hd:g} deg at {fct:g}x")
             if fct > 1.0 and ev:
                 slid_above.append(f"{hd:g} deg at {fct:g}x ({evs})")
-    lines = ["", "## 7. Below the minimum safe pressure: a parked robot", "",
+    lines = ["", "## 10. Below the minimum safe pressure: a parked robot", "",
              "The closed loop never asks for less than dp_min (with the 'paper' set-point, Ks dp_min), "
              "so this check drives the plant "
              f"directly: a robot parked on the wall (gamma = {p.gamma_deg:g} deg; sprockets commanded "

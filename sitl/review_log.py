@@ -35,7 +35,7 @@ def log_label(log: LogData) -> str:
 def has_estimate(log: LogData) -> bool:
     """The log has an estimate worth comparing with the truth (an estimator other than the
     truth itself ran)."""
-    return log.has("/estimate") and log.has("/truth") and log.param("estimator") != "truth"
+    return log.has("/estimate") and log.has("/truth") and log.param("estimator") == "ekf"
 
 
 def log_metrics(log: LogData) -> dict[str, Any]:

@@ -29,12 +29,12 @@ from companion.mavlink.params_protocol import ParamStore
 from companion.mcaplog import McapLog
 from companion.params import Params
 from companion.trajectory import tracking_errors
-from sitl.companion_sim import SimHardware, truth_estimate
+from sitl.companion_sim import SimHardware
 from sitl.metrics import EstimatorMetrics, pressure_metrics, tracking_metrics
 from sitl.scenario import Scenario
 from sitl.world import TRACKING_FIELDS, TRUTH_FIELDS
 
-__all__ = ["RunResult", "run", "truth_estimate", "TRUTH_FIELDS"]
+__all__ = ["RunResult", "run", "TRUTH_FIELDS"]
 
 
 @dataclass

@@ -21,6 +21,9 @@
     [params]                        # parameter overrides (companion/params.py names)
     gamma_deg = 0.0
 
+A top-level ``preset = "paper"`` (before any table) starts from a named configuration of the
+controllers (companion/presets.py) instead of the defaults; [params] applies on top.
+
 Shipped scenarios live in sitl/scenarios/; a name without a path finds them.
 """
 
@@ -32,10 +35,11 @@ from pathlib import Path
 from typing import Any
 
 from companion.params import Params, read_toml
+from companion.presets import with_preset
 from mission.reference import Pose, ReferenceTrajectory, segment_from_dict
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
-_TOP_KEYS = {"name", "description", "duration_s", "initial", "reference", "params", "paper", "faults"}
+_TOP_KEYS = {"name", "description", "duration_s", "initial", "reference", "params", "paper", "faults", "preset"}
 
 
 @dataclass
@@ -46,12 +50,15 @@ class Scenario:
     trajectory: ReferenceTrajectory
     duration_s: float
     params: dict[str, Any] = field(default_factory=dict)
+    preset: str | None = None  # a named configuration (companion/presets.py) under [params]
     paper: dict[str, Any] = field(default_factory=dict)  # what the paper reports, for the report
     faults: dict[str, Any] = field(default_factory=dict)
     source: str = ""
 
-    def make_params(self, base: Params | None = None) -> Params:
-        return Params.from_mapping(self.params, base)
+    def make_params(self, base: Params | None = None, preset: str | None = None) -> Params:
+        """The run's parameters: ``base`` (default: the defaults), then the named configuration
+        (``preset``, else the scenario's own; companion/presets.py), then the scenario's [params]."""
+        return Params.from_mapping(self.params, with_preset(preset or self.preset, base))
 
 
 def shipped() -> list[str]:
@@ -108,7 +115,8 @@ def from_dict(data: dict, source: str = "") -> Scenario:
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration_s must be positive, got {duration}")
     params = data.get("params", {})
-    Params.from_mapping(params)  # refuse bad parameters now, with their names
+    preset = data.get("preset")
+    Params.from_mapping(params, with_preset(preset))  # refuse a bad preset or parameter now
     return Scenario(
         name=data.get("name", Path(source).stem if source else "scenario"),
         description=data.get("description", ""),
@@ -116,6 +124,7 @@ def from_dict(data: dict, source: str = "") -> Scenario:
         trajectory=traj,
         duration_s=duration,
         params=params,
+        preset=preset,
         paper=data.get("paper", {}),
         faults=data.get("faults", {}),
         source=source,

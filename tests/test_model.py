@@ -722,3 +722,20 @@ def test_dp_for_track_forces_takes_the_seal_drag_at_the_solved_pressure(geo):
     fb = -12.0 + c * 3000.0
     dp_brake = geo.dp_for_track_forces(fb, fb, -math.pi / 2, 0.0, dp_now=3000.0, v=0.05)
     assert dp_brake == pytest.approx(12.0 / (0.5 * 0.57 * 0.034547 + c), rel=1e-4)
+
+
+def test_dp_min_printed_readings_by_hand():
+    """The readings of eq. 34-35 as printed (docs/reproduction.md section 7): the steering
+    term G cos(gamma) |sin psi| / ((mu + mu_delta/k_s) Ap), the tipping term with 2(n-1)."""
+    p = Params(seal_ratio=2.0, dp_min_steering="printed", dp_min_tipping="printed")
+    m = RobotModel(p)
+    # sideways the printed steering term vanishes; heading up it is the slip condition
+    assert m.dp_min_conditions(0.0)["steering"] == pytest.approx(0.0, abs=1e-9)
+    up = m.dp_min_conditions(90 * DEG)
+    assert up["steering"] == pytest.approx(26.7813 / DEN_SLIP_2, rel=1e-12) == up["slip"]
+    # heading down the lengthwise tipping term is a third of the derived one: 44.38044/3/Ap
+    assert m.dp_min_conditions(-90 * DEG)["tipping"] == pytest.approx(TIP_LONG / 3 / 0.034547, rel=1e-12)
+    assert m.dp_min_conditions(-90 * DEG)["tipping"] == pytest.approx(428.2, abs=0.05)
+    # the derived readings are the defaults
+    d = RobotModel(Params(seal_ratio=2.0))
+    assert d.dp_min_conditions(0.0)["steering"] == pytest.approx(1550.43, abs=0.01)

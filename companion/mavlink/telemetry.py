@@ -48,7 +48,9 @@ class VehicleSnapshot:
         """This period's hardware sample (companion/hardware.py), set-point and commands."""
         est = s.estimate
         self.t_s, self.x_m, self.y_m, self.psi_rad = s.t_s, est.x_m, est.y_m, est.psi_rad
-        self.v_mps, self.vy_mps, self.psi_dot_rps, self.health = est.v_mps, est.vy_mps, est.psi_dot_rps, est.health
+        self.v_mps, self.psi_dot_rps, self.health = est.v_mps, est.psi_dot_rps, est.health
+        # an estimate that does not know the lateral speed (estimator='truth') reports none
+        self.vy_mps = est.vy_mps if math.isfinite(est.vy_mps) else 0.0
         self.dp_pa, self.setpoint_pa = s.dp_pa, setpoint_pa
         self.omega1_cmd_rps, self.omega2_cmd_rps, self.fan_cmd_rpm = cmd.omega1_rps, cmd.omega2_rps, fan_rpm
 
