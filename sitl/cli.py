@@ -9,6 +9,7 @@
     sitl serve [...]                           SITL as its own process (`sitl serve --help`)
     sitl mission [--plan NAME ...]             the main job end to end (`sitl mission --help`)
     sitl tune flct|pid [--rules R] [--samples N] [--write]   random search over gains (`sitl tune --help`)
+    sitl campaign SPEC.toml | report RESULTS   Monte-Carlo campaigns on Dask (`sitl campaign --help`)
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from pathlib import Path
 
 from companion.params import Params, describe_table
 from companion.presets import PRESETS
+from sitl.plant_truth import split_assignments, truth_params
 from sitl import tables
 
 DEFAULT_LOG_DIR = Path("runs")
@@ -29,7 +31,7 @@ TABLE_ROWS = (
     ("completed", "{}"), ("converged", "{}"), ("settling_time_s", "{:.2f}"), ("overshoot_m", "{:.4f}"),
     ("lateral_rms_m", "{:.5f}"), ("lateral_max_m", "{:.5f}"), ("heading_rms_deg", "{:.3f}"),
     ("lateral_rms_tail_m", "{:.5f}"), ("heading_rms_tail_deg", "{:.3f}"),
-    ("min_pressure_margin_pa", "{:.0f}"), ("mean_pressure_pa", "{:.0f}"), ("fan_effort", "{:.4f}"),
+    ("min_pressure_margin_pa", "{:.0f}"), ("min_true_margin_pa", "{:.0f}"), ("mean_pressure_pa", "{:.0f}"), ("fan_effort", "{:.4f}"),
     ("saturated_share", "{:.3f}"), ("sim_time_s", "{:.1f}"), ("wall_time_s", "{:.2f}"), ("speedup", "{:.0f}"),
 )
 _TABLE_FORMAT = dict(TABLE_ROWS)
@@ -42,25 +44,29 @@ def format_table(results: list[dict]) -> str:
                                  lambda i, key: tables.fmt(results[i].get(key), _TABLE_FORMAT[key]))
 
 
-def _params_for(scn, args, controller: str | None) -> Params:
+def _params_for(scn, args, controller: str | None) -> tuple[Params, dict[str, str]]:
+    """The controllers' parameters, and the plant-only overrides (``--set plant.NAME=V``)."""
     base = Params.from_toml(args.params) if getattr(args, "params", None) else None
     p = scn.make_params(base, getattr(args, "preset", None))
     if controller:
         p = p.replace(controller=controller)
-    return p.with_assignments(args.set or [])
+    belief, plant = split_assignments(args.set or [])
+    p = p.with_assignments(belief)
+    truth_params(p, {**scn.plant, **plant})  # refuse a bad plant-only value before running
+    return p, plant
 
 
-def _run_one(scn, p: Params, mcap: str | None):
+def _run_one(scn, p: Params, mcap: str | None, plant: dict[str, str] | None = None):
     from sitl.runner import run
-    return run(scn, p, mcap_path=mcap, keep_series=False)
+    return run(scn, p, mcap_path=mcap, keep_series=False, plant=plant)
 
 
 def cmd_run(args) -> int:
     from sitl import scenario
     scn = scenario.load(args.scenario)
-    p = _params_for(scn, args, args.controller)
+    p, plant = _params_for(scn, args, args.controller)
     mcap = None if args.no_log else (args.mcap or str(DEFAULT_LOG_DIR / f"{scn.name}-{p.controller}.mcap"))
-    res = _run_one(scn, p, mcap)
+    res = _run_one(scn, p, mcap, plant)
     m = dict(res.metrics, log=res.log_path)
     if args.json:
         print(json.dumps(m, indent=2))
@@ -79,9 +85,9 @@ def cmd_compare(args) -> int:
     for name in args.scenarios:
         scn = scenario.load(name)
         for ctrl in ("flct", "pid"):
-            p = _params_for(scn, args, ctrl)
+            p, plant = _params_for(scn, args, ctrl)
             mcap = None if args.no_log else str(DEFAULT_LOG_DIR / f"{scn.name}-{ctrl}.mcap")
-            results.append(dict(_run_one(scn, p, mcap).metrics, log=mcap))
+            results.append(dict(_run_one(scn, p, mcap, plant).metrics, log=mcap))
     if args.json:
         print(json.dumps(results, indent=2))
     else:
@@ -117,7 +123,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     def common(sp):
         sp.add_argument("--set", action="append", metavar="NAME=VALUE",
-                        help="override a parameter (repeatable); `sitl params` lists them")
+                        help="override a parameter (repeatable); `sitl params` lists them. "
+                             "plant.NAME=VALUE sets a physical parameter for the simulated plant "
+                             "alone (the controllers keep their belief)")
         sp.add_argument("--params", metavar="FILE.toml", help="parameter overrides from a TOML file")
         sp.add_argument("--preset", choices=tuple(PRESETS),
                         help="named configuration of the controllers: 'paper' (the paper's, as printed) "
@@ -148,6 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
                         add_help=False)
     sv.add_argument("rest", nargs=argparse.REMAINDER)
     sv.set_defaults(func=lambda a: _delegate(DELEGATED["serve"], a.rest))
+    ca = sub.add_parser("campaign", help="Monte-Carlo campaigns on Dask (`sitl campaign --help`)", add_help=False)
+    ca.add_argument("rest", nargs=argparse.REMAINDER)
+    ca.set_defaults(func=lambda a: _delegate(DELEGATED["campaign"], a.rest))
     tu = sub.add_parser("tune", help="random search over controller gains (`sitl tune --help`)", add_help=False)
     tu.add_argument("rest", nargs=argparse.REMAINDER)
     tu.set_defaults(func=lambda a: _delegate(DELEGATED["tune"], a.rest))
@@ -163,7 +174,8 @@ def _delegate(module: str, argv: list[str]) -> int:
     return importlib.import_module(module).main(argv)
 
 
-DELEGATED = {"serve": "sitl.sitl_process", "mission": "sitl.mission_job", "tune": "sitl.tuning"}
+DELEGATED = {"serve": "sitl.sitl_process", "mission": "sitl.mission_job", "tune": "sitl.tuning",
+             "campaign": "sitl.campaign"}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -29,9 +29,12 @@ class SimHardware:
     lockstep = True
 
     def __init__(self, p: Params, x_m: float = 1.0, y_m: float = 1.0, psi_rad: float = math.pi / 2,
-                 *, wire: bool = True) -> None:
+                 *, wire: bool = True, plant: Params | None = None) -> None:
+        """``p``: what the companion and its estimator believe; ``plant``: the parameters the
+        world runs on (default ``p``; sitl/plant_truth.py)."""
         self.p = p
-        self.world = SimWorld(p, Pose(x_m, y_m, psi_rad), wire=wire)
+        self.plant_params = plant if plant is not None else p
+        self.world = SimWorld(self.plant_params, Pose(x_m, y_m, psi_rad), wire=wire, belief=p)
         self.use_ekf = p.estimator == "ekf"
         #: only the oracle gives the plant's own lateral speed (a measurement of the sideslip);
         #: the EKF's is drawn from its model (companion/trajectory.py says why it matters)

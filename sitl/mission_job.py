@@ -213,10 +213,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _robot_sets(sets: list[str]) -> list[str]:
     """The assignments the companion takes: the simulated world's own parameters (the seed,
-    the sensor models: sitl/params.py) mean nothing aboard and are the simulator's alone."""
+    the sensor models: sitl/params.py) and plant-only ones (plant.NAME: sitl/plant_truth.py)
+    mean nothing aboard and are the simulator's alone."""
     from sitl.params import SIM_SPECS
     sim = {s.name for s in SIM_SPECS}
-    return [a for a in sets if a.partition("=")[0].strip() not in sim]
+    return [a for a in sets if a.partition("=")[0].strip() not in sim
+            and not a.strip().startswith("plant.")]
 
 
 def _start_sitl(log: Path, sets: list[str], speed: str) -> subprocess.Popen:

@@ -54,7 +54,8 @@ class Outcome:
 
 def run_case(name: str, controller: str = "flct", overrides: dict[str, Any] | None = None,
              with_log: bool = False) -> Outcome:
-    """Run a shipped scenario at the current defaults (estimator=truth) with overrides.
+    """Run a shipped scenario at the current defaults (estimator=truth) with overrides
+    (``plant.NAME`` keys: for the simulated plant alone, sitl/plant_truth.py).
 
     With ``with_log`` the run writes its MCAP log into a temporary directory and the
     /truth and /reference positions are read back from it (``Outcome.paths``).
@@ -64,16 +65,18 @@ def run_case(name: str, controller: str = "flct", overrides: dict[str, Any] | No
 
     ov = {"estimator": "truth", **(overrides or {})}
     out = Outcome(name, controller, ov)
+    plant = {k[len("plant."):]: v for k, v in ov.items() if k.startswith("plant.")}  # plant-only
     try:
         scn = scenario.load(name)
-        p = scn.make_params().replace(controller=controller, **ov)
+        p = scn.make_params().replace(controller=controller,
+                                      **{k: v for k, v in ov.items() if not k.startswith("plant.")})
         if with_log:
             with tempfile.TemporaryDirectory(prefix="wallclimb-report-") as d:
                 mcap = Path(d) / f"{name}-{controller}.mcap"
-                res = run(scn, p, mcap_path=mcap, keep_series=True)
+                res = run(scn, p, mcap_path=mcap, keep_series=True, plant=plant)
                 out.paths, out.log_messages = read_paths(mcap)
         else:
-            res = run(scn, p, keep_series=True)
+            res = run(scn, p, keep_series=True, plant=plant)
     except ValueError as e:  # a parameter or scenario the current defaults refuse
         out.error = str(e)
         return out

@@ -19,7 +19,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -27,9 +27,11 @@ from companion.app import Companion
 from companion.logchannels import declare
 from companion.mavlink.params_protocol import ParamStore
 from companion.mcaplog import McapLog
+from companion.model import RobotModel
 from companion.params import Params
 from companion.trajectory import tracking_errors
 from sitl.companion_sim import SimHardware
+from sitl.plant_truth import plant_differences, truth_params
 from sitl.metrics import EstimatorMetrics, pressure_metrics, tracking_metrics
 from sitl.scenario import Scenario
 from sitl.world import TRACKING_FIELDS, TRUTH_FIELDS
@@ -62,7 +64,8 @@ def _open_log(path, scenario: Scenario, p: Params) -> McapLog:
 class _Series:
     """The per-tick samples the metrics are computed from."""
 
-    NAMES = ("t_s", "ex_m", "ey_m", "epsi_rad", "dp_pa", "dp_min_pa", "setpoint_pa", "fan_rpm", "saturated")
+    NAMES = ("t_s", "ex_m", "ey_m", "epsi_rad", "dp_pa", "dp_min_pa", "setpoint_pa", "fan_rpm", "saturated",
+             "dp_min_true_pa")
 
     def __init__(self) -> None:
         self.rows: list[tuple] = []
@@ -102,6 +105,9 @@ def fly(app: Companion, hw, scenario: Scenario, log: McapLog | None = None) -> F
     # Bound once: this loop is the run's hot path (bench/bench_core_speed.py).
     tick, new_events, add, at = app.tick, hw.new_events, series.rows.append, scenario.trajectory.at
     dp_min, has_fan, can_lose = model.dp_min, hasattr(hw.read_truth, "fan_rpm"), hasattr(hw, "lost")
+    # the plant's own dp_min where its parameters differ from the controllers' (sitl/plant_truth.py)
+    truth_p = getattr(hw, "plant_params", None)
+    dp_min_plant = RobotModel(truth_p).dp_min if truth_p is not None and truth_p != app.params else None
     # with no estimator the estimate is the truth's pose: its errors and dp_min are the metrics'
     truth_is_estimate = est is None
     wall0 = time.perf_counter()
@@ -109,14 +115,15 @@ def fly(app: Companion, hw, scenario: Scenario, log: McapLog | None = None) -> F
         r = tick()
         tr = hw.read_truth
         if truth_is_estimate and r.errors is not None:  # the controller's errors are the truth's
-            e, dp_min_true = r.errors, r.dp_min_pa
+            e, dp_min_believed = r.errors, r.dp_min_pa
             ex, ey, epsi, last_ref = e.ex_m, e.ey_m, e.epsi_rad, r.reference
         else:
             ref = last_ref = r.reference or last_ref or at(r.t_s)
             ex, ey, epsi = tracking_errors(tr, ref)  # the truth has the pose fields an estimate has
-            dp_min_true = dp_min(tr.psi_rad)
-        add((r.t_s, ex, ey, epsi, tr.dp_pa, dp_min_true, r.fan.setpoint_pa,
-             tr.fan_rpm if has_fan else math.nan, r.command.saturated))
+            dp_min_believed = dp_min(tr.psi_rad)
+        dp_min_true = dp_min_believed if dp_min_plant is None else dp_min_plant(tr.psi_rad)
+        add((r.t_s, ex, ey, epsi, tr.dp_pa, dp_min_believed, r.fan.setpoint_pa,
+             tr.fan_rpm if has_fan else math.nan, r.command.saturated, dp_min_true))
         if est_m is not None:
             est_m.add(r.estimate, tr, est.covariance)
         if log and app.log.logged:
@@ -136,11 +143,14 @@ def fly(app: Companion, hw, scenario: Scenario, log: McapLog | None = None) -> F
 
 
 def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Path | None = None,
-        keep_series: bool = True) -> RunResult:
-    """Fly one scenario to its end (or to the first plant event that ends a real run)."""
+        keep_series: bool = True, plant: Mapping[str, Any] | None = None) -> RunResult:
+    """Fly one scenario to its end (or to the first plant event that ends a real run).
+    ``plant``: plant-only parameter overrides on top of the scenario's [plant] table
+    (sitl/plant_truth.py); the controllers keep ``params``."""
     p = params if params is not None else scenario.make_params()
+    truth = truth_params(p, {**scenario.plant, **(plant or {})})
     init = scenario.initial
-    hw = SimHardware(p, init.x_m, init.y_m, init.psi_rad)
+    hw = SimHardware(p, init.x_m, init.y_m, init.psi_rad, plant=truth)
     log = _open_log(mcap_path, scenario, p) if mcap_path else None
     app = Companion(ParamStore(p, None), hw, None, mcap=log)
     f = fly(app, hw, scenario, log)
@@ -155,7 +165,9 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
                          **{name: name in plant_events for name in ("detached", "tipped", "slid")}}
     m.update(tracking_metrics(s["t_s"], s["ey_m"], s["epsi_rad"]))
     m["converged"] = m["settling_time_s"] is not None and f.ended_by is None
-    m.update(pressure_metrics(s["dp_pa"], s["dp_min_pa"], s["fan_rpm"], p.fan_max_rpm))
+    m.update(pressure_metrics(s["dp_pa"], s["dp_min_pa"], s["fan_rpm"], truth.fan_max_rpm))
+    m["min_true_margin_pa"] = float(np.min(s["dp_pa"] - s["dp_min_true_pa"])) if len(s["dp_pa"]) else None
+    m["plant"] = plant_differences(p, truth)
     m["saturated_share"] = float(np.mean(s["saturated"])) if len(s["saturated"]) else 0.0
     m["estimator"] = p.estimator
     events = [(t, text, level) for t, level, text in app.events]

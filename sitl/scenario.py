@@ -21,6 +21,9 @@
     [params]                        # parameter overrides (companion/params.py names)
     gamma_deg = 0.0
 
+A [plant] table sets physical parameters for the simulated world alone (the controllers
+keep their belief; sitl/plant_truth.py), e.g. ``[plant]\nmu = 0.4``.
+
 A top-level ``preset = "paper"`` (before any table) starts from a named configuration of the
 controllers (companion/presets.py) instead of the defaults; [params] applies on top.
 
@@ -36,10 +39,11 @@ from typing import Any
 
 from companion.params import Params, read_toml
 from companion.presets import with_preset
+from sitl.plant_truth import truth_params
 from mission.reference import Pose, ReferenceTrajectory, segment_from_dict
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
-_TOP_KEYS = {"name", "description", "duration_s", "initial", "reference", "params", "paper", "faults", "preset"}
+_TOP_KEYS = {"name", "description", "duration_s", "initial", "reference", "params", "paper", "faults", "preset", "plant"}
 
 
 @dataclass
@@ -51,6 +55,7 @@ class Scenario:
     duration_s: float
     params: dict[str, Any] = field(default_factory=dict)
     preset: str | None = None  # a named configuration (companion/presets.py) under [params]
+    plant: dict[str, Any] = field(default_factory=dict)  # plant-only overrides (sitl/plant_truth.py)
     paper: dict[str, Any] = field(default_factory=dict)  # what the paper reports, for the report
     faults: dict[str, Any] = field(default_factory=dict)
     source: str = ""
@@ -116,7 +121,9 @@ def from_dict(data: dict, source: str = "") -> Scenario:
         raise ValueError(f"duration_s must be positive, got {duration}")
     params = data.get("params", {})
     preset = data.get("preset")
-    Params.from_mapping(params, with_preset(preset))  # refuse a bad preset or parameter now
+    base = Params.from_mapping(params, with_preset(preset))  # refuse a bad preset or parameter now
+    plant = dict(data.get("plant", {}))
+    truth_params(base, plant)  # and a plant-only override that is not physical or out of range
     return Scenario(
         name=data.get("name", Path(source).stem if source else "scenario"),
         description=data.get("description", ""),
@@ -125,6 +132,7 @@ def from_dict(data: dict, source: str = "") -> Scenario:
         duration_s=duration,
         params=params,
         preset=preset,
+        plant=plant,
         paper=data.get("paper", {}),
         faults=data.get("faults", {}),
         source=source,

@@ -67,6 +67,7 @@ from companion.mcaplog import McapLog  # noqa: E402
 from companion.params import Params  # noqa: E402
 from mission.reference import Pose  # noqa: E402
 from sitl.hil_codec import encode_record  # noqa: E402
+from sitl.plant_truth import split_assignments, truth_params  # noqa: E402
 from sitl.world import TRUTH_FIELDS, SimWorld  # noqa: E402
 
 CMD_FIELDS = ("omega1_cmd_rps", "omega2_cmd_rps", "fan_cmd_rpm")
@@ -77,8 +78,11 @@ class Interrupted(Exception):
     """Raised by the SIGINT/SIGTERM handler to leave a blocking wait at once."""
 
 
-def load_params(args) -> tuple[Params, tuple[float, float, float], str]:
+def load_params(args) -> tuple[Params, tuple[float, float, float], str, Params]:
+    """The world's parameters, the start pose, the run's name, and the controllers' belief
+    (which sets the starting suction; ``--set plant.NAME=V`` makes the world differ)."""
     p = Params()
+    scn = None
     if args.config:
         with open(args.config, "rb") as f:
             data = tomllib.load(f)
@@ -98,7 +102,10 @@ def load_params(args) -> tuple[Params, tuple[float, float, float], str]:
     sets = list(args.sets)
     if args.seed is not None:
         sets.append(f"seed={args.seed}")
-    return p.with_assignments(sets), start, name
+    belief_sets, plant = split_assignments(sets)
+    belief = p.with_assignments(belief_sets)
+    truth = truth_params(belief, {**(scn.plant if args.scenario else {}), **plant})
+    return truth, start, name, belief
 
 
 class SitlServer:
@@ -107,7 +114,8 @@ class SitlServer:
     def __init__(self, p: Params, start=(1.0, 1.0, math.pi / 2), *, port: int = 14560,
                  speedup: float = 0.0, log_path: str | Path | None = None, timeout_s: float = 2.0,
                  connect_timeout_s: float = 30.0, duration_s: float | None = None, name: str = "sitl",
-                 spin_s: float | None = None, say=lambda s: print(f"sitl: {s}", file=sys.stderr, flush=True)) -> None:
+                 spin_s: float | None = None, say=lambda s: print(f"sitl: {s}", file=sys.stderr, flush=True),
+                 belief: Params | None = None) -> None:
         self.p, self.start, self.speedup = p, start, speedup
         self.timeout_s, self.connect_timeout_s, self.duration_s = timeout_s, connect_timeout_s, duration_s
         self.say, self.name, self.log_path = say, name, log_path
@@ -125,7 +133,7 @@ class SitlServer:
         self.end_reason = ""
 
         # the real wire rounds what crosses it: the world's own codec is off
-        self.world = SimWorld(p, Pose(*start), wire=False)
+        self.world = SimWorld(p, Pose(*start), wire=False, belief=belief)
         self.plant, self.sensors = self.world.plant, self.world.sensors
         self.cmd = self.world.cmd
         self.log_every = max(1, int(round(p.ctrl_rate_hz / p.log_rate_hz)))
@@ -364,14 +372,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        p, start, name = load_params(args)
+        p, start, name, belief = load_params(args)
     except (OSError, ValueError, tomllib.TOMLDecodeError) as e:
         print(f"sitl: {e}", file=sys.stderr)
         return 2
     speedup = 0.0 if str(args.speedup).lower() in ("0", "max") else float(args.speedup)
     srv = SitlServer(p, start, port=args.port, speedup=speedup, log_path=args.log, timeout_s=args.timeout,
                      connect_timeout_s=args.connect_timeout, duration_s=args.duration, name=name,
-                     spin_s=None if args.spin_us is None else max(0.0, args.spin_us) * 1e-6)
+                     spin_s=None if args.spin_us is None else max(0.0, args.spin_us) * 1e-6, belief=belief)
     signal.signal(signal.SIGINT, srv.on_signal)
     signal.signal(signal.SIGTERM, srv.on_signal)
     print(f"sitl: listening on 127.0.0.1:{srv.port}", file=sys.stderr, flush=True)

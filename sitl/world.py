@@ -13,6 +13,8 @@ link does, so an in-process run computes what the same run across two processes 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from companion.model import RobotModel
@@ -30,22 +32,26 @@ TRUTH_FIELDS = ("x_m", "y_m", "psi_rad", "vx_mps", "vy_mps", "psi_dot_rps", "ome
 TRACKING_FIELDS = ("ex_m", "ey_m", "epsi_rad", "dp_pa", "dp_min_pa")
 
 
-def holding_start(p: Params, psi_rad: float) -> tuple[float, float]:
+def holding_start(p: Params, psi_rad: float, belief: Params | None = None) -> tuple[float, float]:
     """(chamber pressure, fan speed) of a robot parked at heading psi_rad: the suction
-    set-point, capped at what the fan can hold, and the fan speed that holds it."""
-    suction = SuctionController(p, RobotModel(p))
+    set-point the controllers believe in (``belief``, default ``p``), capped at what the
+    plant's fan can hold (``p``), and the fan speed that holds it."""
+    b = belief if belief is not None else p
+    suction = SuctionController(b, RobotModel(b))
     sp, _ = suction.setpoint(psi_rad)
     sp = min(sp, 0.99 * p.fan_k_pa_per_rpm2 * p.fan_max_rpm ** 2 / (1.0 + p.leak_amp))
-    return sp, suction.initial_fan_rpm(sp)
+    return sp, min(math.sqrt(max(sp, 0.0) / p.fan_k_pa_per_rpm2), p.fan_max_rpm)  # the plant's fan
 
 
 class SimWorld:
     """Plant, sensors and (optionally) the wire codec, stepped by the commands held over one
     control period (zero-order hold, as a motor driver holds its set-point)."""
 
-    def __init__(self, p: Params, start: Pose, *, wire: bool = True) -> None:
+    def __init__(self, p: Params, start: Pose, *, wire: bool = True, belief: Params | None = None) -> None:
+        """``p``: the world's (the plant's) parameters; ``belief``: the controllers', which
+        set the starting suction (default ``p``)."""
         self.p, self.start = p, start
-        self.dp0_pa, fan0 = holding_start(p, start.psi_rad)
+        self.dp0_pa, fan0 = holding_start(p, start.psi_rad, belief)
         self.plant = Plant.steady(p, self.dp0_pa, start.x_m, start.y_m, start.psi_rad)
         self.sensors = SensorSuite(p, np.random.default_rng(p.seed))
         self.wire = WireCodec() if wire else None
