@@ -45,8 +45,10 @@ from common.messages import TrueState
 from companion.params import Params
 # the kernel's constants and the layout of its vectors, re-exported: sitl.plant is the API
 from sitl.plant_contact import JAC_TANGENT, PITCH_TIP_MARGIN, SAT_LEVEL  # noqa: F401
-from sitl.plant_kernel import SLID_SPEED_MPS, SLID_TIME_S, _kernel  # noqa: F401
-from sitl.plant_layout import (A_AXP, A_AYP, A_CNT, A_EV_DET, A_EV_SLID, A_EV_TIP,  # noqa: F401
+from sitl.plant_kernel import (DETACH_LOAD_FRAC, SLID_SPEED_MPS, SLID_TIME_S, SLIDE_DISTANCE_M,  # noqa: F401
+                               SLIP_SPEED_MPS, SLIP_TIME_S, _kernel)
+from sitl.plant_layout import (A_AXP, A_AYP, A_CNT, A_EV_DET, A_EV_SLID, A_EV_TIP, A_EV_TSLIP,  # noqa: F401
+                               ENDING_EVENTS,
                                A_SLIDT, EVENT_NAMES, IDP, IFAN, IOM1, IOM2, IPSI, IVX, IVY, IWZ,
                                IX, IY, NAUX, NOUT, NP, NX, O_AXK, O_AXSF, O_AYK, O_AYSF, O_F1,
                                O_F2, O_FN1, O_FN2, O_FNQ, O_FT, O_FY1, O_FY2, O_MZL1, O_MZL2,
@@ -56,7 +58,7 @@ from sitl.plant_layout import (A_AXP, A_AYP, A_CNT, A_EV_DET, A_EV_SLID, A_EV_TI
                                P_L, P_LEAKA, P_LEAKWL, P_M, P_MOTTAU, P_MU, P_MUD, P_MUDT, P_MUF,
                                P_MUT, P_OMMAX, P_R, _EVENT_IDX, pack_params)
 
-assert _EVENT_IDX == tuple(range(A_EV_TIP, A_EV_SLID + 1)), "Plant.events reads the slots as one slice"
+assert _EVENT_IDX == tuple(range(A_EV_TIP, A_EV_TSLIP + 1)), "Plant.events reads the slots as one slice"
 
 N_SEAL = 24  # elements around the seal ring; 24 puts the ring's yaw moment within ~0.5 %
 # of the continuous integral at negligible cost (~8 exps more than 16).
@@ -181,7 +183,7 @@ class Plant:
     def events(self) -> dict[str, float]:
         """{name: sim time it first happened} for the events that have happened (what each
         means: sitl/plant_kernel.py's _events)."""
-        times = self._aux[A_EV_TIP:A_EV_SLID + 1].tolist()  # the three event slots, in order
+        times = self._aux[A_EV_TIP:A_EV_TSLIP + 1].tolist()  # the event slots, in order
         if max(times) < 0.0:  # nothing happened: the common case, asked every control period
             return {}
         return {n: t for n, t in zip(EVENT_NAMES, times) if t >= 0.0}

@@ -22,22 +22,33 @@ import numpy as np
 from numba import njit
 
 from sitl.plant_contact import _seal_ring, _tracks
-from sitl.plant_layout import (A_AXP, A_AYP, A_CNT, A_EV_DET, A_EV_SLID, A_EV_TIP, A_SLIDT, IDP,
+from sitl.plant_layout import (A_AXP, A_AYP, A_CNT, A_EV_DET, A_EV_SLID, A_EV_TIP, A_EV_TSLIP,
+                               A_SLIDD, A_SLIDT, IDP,
                                IFAN, IOM1, IOM2, IPSI, IVX, IVY, IWZ, IX, IY, O_AXK, O_AXSF, O_AYK,
                                O_AYSF, O_FNQ, O_FT, O_N1RAW, O_N2RAW, O_SFX, O_SFY, O_SMZ, O_VERR,
                                O_WZD, P_ALMAX, P_AP, P_B, P_CHTAU, P_EPS, P_FANK, P_FANMAX,
                                P_FANTAU, P_GC, P_GS, P_H, P_IZ, P_K, P_KLAT, P_KS, P_L, P_LEAKA,
                                P_LEAKWL, P_M, P_MOTTAU, P_MU, P_MUD, P_MUDT, P_MUF, P_MUT, P_OMMAX,
-                               P_R)
+                               P_G, P_R)
 
-SLID_SPEED_MPS = 0.05  # 'slid': |centre velocity - track kinematic velocity| above this ...
-SLID_TIME_S = 0.5  # ... continuously for this long (friction saturated, the robot slides)
+# The events (see _events). Declared thresholds: a slide is the body moving where its tracks
+# do not take it; a slipping track is a belt moving against the wall beyond what a skid turn
+# explains; detachment is the wall no longer carrying the robot.
+SLIDE_DISTANCE_M = 0.05  # 'slid': one slide episode carried the body this far: five times the
+#                          tracks' shear modulus K (Wong's law develops 63% of the grip over a
+#                          shear of K = 1 cm, so a hard start creeps a few cm without sliding) ...
+SLIDE_FLOOR_MPS = 0.01  # ... an episode ends when the slide speed falls below this
+SLIP_SPEED_MPS = 0.05  # 'track_slip': a belt's speed against the wall above this ...
+SLIP_TIME_S = 0.5  # ... continuously for this long
+DETACH_LOAD_FRAC = 0.05  # 'detached': the tracks carry less than this share of the weight
+#                          (1.3 N for the paper's robot: dp ~ 40 Pa on a vertical wall)
+SLID_SPEED_MPS, SLID_TIME_S = SLIP_SPEED_MPS, SLIP_TIME_S  # the old names, for readers of both
 
 #: the scalar parameters of a step (half = l/2), read from pv once per call before the step
 #: loop. pv might alias the arrays the loop writes, so a read of pv inside the loop is
 #: repeated at every step, and fastmath then arranges the arithmetic around it differently
 #: (other roundings in the last bits).
-Consts = namedtuple("Consts", "m Iz l B H r Gc Gs mu mud muf mut mudt K Klat eps half")
+Consts = namedtuple("Consts", "m Iz l B H r Gc Gs mu mud muf mut mudt K Klat eps half G")
 
 _INLINE = {"cache": True, "fastmath": True, "inline": "always"}
 
@@ -81,7 +92,7 @@ def _loads(c, dp, psi, axp, ayp, Ap, ks):
     # the paper's support-wheel tipping condition of eq. 35 assumes):
     # sum int x n dx = H (gx - m ax); heading up (gx < 0) the rear carries more.
     Mk = 0.5 * H * (gx - m * axp)
-    detached = Ft <= 0.0
+    detached = Ft <= DETACH_LOAD_FRAC * c.G
     # a track lifts off: the robot rolls about its lower track
     tipped = not detached and (N1raw < 0.0 or N2raw < 0.0)
     return Fq, Ft, gx, gy, N1raw, N2raw, Mk, tipped, detached
@@ -119,34 +130,54 @@ def _velocity_step(m, Iz, J, bx, by, bz, dt):
 @njit(**_INLINE)
 def _events(aux, c, om1, om2, vx, vy, wz, tipped, detached, t_now, dt):
     """Stamp the events in aux with the sim time t_now of the state where each was first
-    seen; returns the slide speed (the 'slid' criterion).
+    seen; returns the speed of the body against its tracks' kinematics (an output).
 
-    tipped   - the tracks still carry load (F_N1 + F_N2 > 0) but one of F_N1, F_N2 is
-               negative (a track lifts: roll about the lower track), or a track's load
-               centre reaches its end (pitch-over heading up or down: Fp < 2 H G cos(gamma)
-               / l, inertia aside). The plant then carries on with the loads clipped at 0;
-               it does not simulate the fall itself.
-    detached - Fp - G sin(gamma) <= 0: the tracks carry nothing (ceiling, or dp collapsed).
-    slid     - the centre's velocity differs from the tracks' kinematic velocity
-               r (omega1 + omega2) / 2 along the heading (lateral speed counted only beyond
-               the (l/2)|psi_dot| a skid turn explains) by more than SLID_SPEED_MPS for
-               SLID_TIME_S without a break; stamped when the SLID_TIME_S is complete.
+    tipped     - the tracks still carry load but one of F_N1, F_N2 is negative (a track
+                 lifts: roll about the lower track), or a track's load centre reaches its end
+                 (pitch-over heading up or down: Fp < 2 H G cos(gamma) / l, inertia aside).
+                 The plant then carries on with the loads clipped at 0; it does not simulate
+                 the fall itself.
+    detached   - Fp - G sin(gamma) <= DETACH_LOAD_FRAC G: the wall no longer carries the
+                 robot (ceiling, or dp collapsed on any wall); from then on the plant moves
+                 it as a free body under its in-plane weight (no contact forces).
+    slid       - the body moved where its tracks do not take it: sideways beyond what a
+                 skid turn explains ((l/2)|psi_dot|), or lengthwise faster than the tracks
+                 carry it in its direction of motion (down the wall with the tracks stopped,
+                 or against them); stamped when one such episode (speed above
+                 SLIDE_FLOOR_MPS without a break) has covered SLIDE_DISTANCE_M.
+    track_slip - a track moves against the wall (its belt speed r omega_k against its ground
+                 speed, or sideways, beyond the (l/2)|psi_dot| of a skid turn) faster than
+                 SLIP_SPEED_MPS for
+                 SLIP_TIME_S without a break: a spinning or skidding track, whether or not
+                 the body follows.
     """
     half = c.half
     vk = 0.5 * c.r * (om1 + om2)  # tracks' kinematic speed along the heading
     # A skid turn moves the centre sideways at vy = s0 wz with the rotation centre on the
-    # tracks (|s0| <= l/2): that is steering, not sliding. Only lateral speed beyond
-    # what such a turn explains counts, plus any longitudinal departure from the tracks.
-    vy_excess = max(abs(vy) - half * abs(wz), 0.0)
+    # tracks (|s0| <= l/2): that is steering, not sliding.
+    turn = half * abs(wz)
+    vy_excess = max(abs(vy) - turn, 0.0)
     verr = math.sqrt((vx - vk) ** 2 + vy_excess * vy_excess)
+    sgn = 1.0 if vx >= 0.0 else -1.0
+    lon = max(abs(vx) - max(vk * sgn, 0.0), 0.0)  # lengthwise motion the tracks do not make
+    slide = math.sqrt(lon * lon + vy_excess * vy_excess)
+    hb = 0.5 * c.B
+    belt_lon = max(abs(c.r * om1 - (vx - hb * wz)), abs(c.r * om2 - (vx + hb * wz))) - turn
+    belt = math.sqrt(max(belt_lon, 0.0) ** 2 + vy_excess * vy_excess)  # lengthwise or sideways
     if tipped and aux[A_EV_TIP] < 0.0:
         aux[A_EV_TIP] = t_now
     if detached and aux[A_EV_DET] < 0.0:
         aux[A_EV_DET] = t_now
-    if verr > SLID_SPEED_MPS:
-        aux[A_SLIDT] += dt
-        if aux[A_SLIDT] >= SLID_TIME_S - 1e-9 and aux[A_EV_SLID] < 0.0:
+    if slide > SLIDE_FLOOR_MPS:
+        aux[A_SLIDD] += slide * dt
+        if aux[A_SLIDD] >= SLIDE_DISTANCE_M and aux[A_EV_SLID] < 0.0:
             aux[A_EV_SLID] = t_now
+    else:
+        aux[A_SLIDD] = 0.0
+    if belt > SLIP_SPEED_MPS:
+        aux[A_SLIDT] += dt
+        if aux[A_SLIDT] >= SLIP_TIME_S - 1e-9 and aux[A_EV_TSLIP] < 0.0:
+            aux[A_EV_TSLIP] = t_now
     else:
         aux[A_SLIDT] = 0.0
     return verr
@@ -196,7 +227,7 @@ def _kernel(s, aux, out, pv, xt, seal, cmd1, cmd2, fan_cmd, n_steps, dt):
     """
     c = Consts(pv[P_M], pv[P_IZ], pv[P_L], pv[P_B], pv[P_H], pv[P_R], pv[P_GC], pv[P_GS],
                pv[P_MU], pv[P_MUD], pv[P_MUF], pv[P_MUT], pv[P_MUDT], pv[P_K], pv[P_KLAT],
-               pv[P_EPS], 0.5 * pv[P_L])
+               pv[P_EPS], 0.5 * pv[P_L], pv[P_G])
     m = c.m
     kmot, kfan, kch = _lag_factors(pv[P_MOTTAU], pv[P_FANTAU], pv[P_CHTAU], dt)
     ommax = pv[P_OMMAX]
@@ -225,6 +256,9 @@ def _kernel(s, aux, out, pv, xt, seal, cmd1, cmd2, fan_cmd, n_steps, dt):
         Fx += sfx + gx
         Fy += sfy + gy
         Mz += smz
+        if detached:  # off the wall: no contact carries it, it falls under its in-plane weight
+            Fx, Fy, Mz = gx, gy, 0.0
+            J = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         # body-frame equations: m (vx' - vy wz) = Fx, m (vy' + vx wz) = Fy, Iz wz' = Mz;
         # the Coriolis terms are not stiff and stay explicit
         bx = Fx + m * vy * wz

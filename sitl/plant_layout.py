@@ -16,12 +16,16 @@ from companion.params import Params
 IX, IY, IPSI, IVX, IVY, IWZ, IOM1, IOM2, IFAN, IDP = range(10)
 NX = 10
 
-# aux vector: step counter, previous body acceleration (for the load transfer), slid
-# timer, event times (-1 until the event happens, see sitl/plant_kernel.py's _events)
-A_CNT, A_AXP, A_AYP, A_SLIDT, A_EV_TIP, A_EV_DET, A_EV_SLID = range(7)
-NAUX = 7
-EVENT_NAMES = ("tipped", "detached", "slid")
-_EVENT_IDX = (A_EV_TIP, A_EV_DET, A_EV_SLID)
+# aux vector: step counter, previous body acceleration (for the load transfer), track-slip
+# timer, slide distance, event times (-1 until the event happens, see sitl/plant_kernel.py's
+# _events)
+A_CNT, A_AXP, A_AYP, A_SLIDT, A_SLIDD, A_EV_TIP, A_EV_DET, A_EV_SLID, A_EV_TSLIP = range(9)
+NAUX = 9
+EVENT_NAMES = ("tipped", "detached", "slid", "track_slip")
+_EVENT_IDX = (A_EV_TIP, A_EV_DET, A_EV_SLID, A_EV_TSLIP)
+#: the events after which the robot is no longer where its controller has it: a run ends
+#: at the first of them. A slipping track alone does not end a run.
+ENDING_EVENTS = ("tipped", "detached", "slid")
 
 # output vector indices (values at the start of the last substep's force evaluation);
 # the per-track pairs (O_FN1, O_FN2), (O_F1, O_F2) ... are adjacent, track 1 first

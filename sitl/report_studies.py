@@ -101,7 +101,7 @@ def section_others(quick: bool) -> list[str]:
 
 def section_below(defaults: Params, quick: bool) -> list[str]:
     from companion.model import RobotModel
-    from sitl.plant import SLID_TIME_S
+    from sitl.plant import SLIDE_DISTANCE_M
 
     p = defaults.replace(estimator="truth")
     model = RobotModel(p)
@@ -140,8 +140,8 @@ def section_below(defaults: Params, quick: bool) -> list[str]:
              "at the speed of the initial pressure), started at a fraction of the binding static "
              "condition of eq. 35 (slip, tipping, steering; no acceleration), run for "
              f"{PARK_DURATION_S:g} s or to the first plant event. The plant stamps 'slid' once the "
-             f"centre has moved unlike its tracks for {SLID_TIME_S:g} s without a break, so a slide "
-             "begins that long before its stamp. For reference, dp_min at a_max "
+             f"body has slid {SLIDE_DISTANCE_M * 100:g} cm where its tracks do not take it in one "
+             "episode, so a slide begins a little before its stamp. For reference, dp_min at a_max "
              "(what the set-point is built on) is "
              + ", ".join(f"{model.dp_min(math.radians(h)):.0f} Pa at {h:g} deg" for h in headings) + ".", "",
              markdown(["heading (deg)", "static conditions (Pa)", "binding", "factor", "dp (Pa)",

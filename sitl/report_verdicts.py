@@ -22,7 +22,7 @@ def fmt(v: Any, spec: str = "{:.3f}") -> str:
 def flags(o: Outcome) -> str:
     if o.error:
         return f"error: {o.error}"
-    ev = [k for k in ("slid", "detached", "tipped") if o.get(k)]
+    ev = [k for k in ("slid", "detached", "tipped", "track_slip") if o.get(k)]
     return ("completed" if o.get("completed") else "ended early") + (f" ({', '.join(ev)})" if ev else "")
 
 

@@ -95,9 +95,9 @@ def _value(v: Any) -> str:
     return tables.fmt(v, "{:.6g}" if isinstance(v, float) else "{}")
 
 
-METRIC_KEYS = ("completed", "converged", "detached", "tipped", "slid", "settling_time_s", "overshoot_m",
+METRIC_KEYS = ("completed", "converged", "detached", "tipped", "slid", "track_slip", "settling_time_s", "overshoot_m",
                "lateral_rms_m", "lateral_max_m", "heading_rms_deg", "lateral_rms_tail_m", "heading_rms_tail_deg",
-               "min_pressure_margin_pa", "mean_pressure_pa", "fan_effort", "saturated_share",
+               "min_pressure_margin_pa", "min_true_margin_pa", "mean_pressure_pa", "fan_effort", "saturated_share",
                "est_position_rmse_m", "est_heading_rmse_deg", "sim_time_s")
 
 

@@ -6,6 +6,7 @@ runner's at a log rate below the control rate: see sitl/review.py.
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -16,7 +17,8 @@ from common.angles import wrap_pi
 from companion.mcap_recover import LogData
 from sitl.metrics import pressure_metrics, tracking_metrics
 
-PLANT_EVENTS = ("detached", "tipped", "slid")
+PLANT_EVENTS = ("detached", "tipped", "slid", "track_slip")
+ENDING = ("detached", "tipped", "slid")  # sitl/plant_layout.py ENDING_EVENTS
 
 
 def aligned(log: LogData, *topics: str) -> int:
@@ -47,10 +49,16 @@ def log_metrics(log: LogData) -> dict[str, Any]:
     run = log.metadata.get("run", {})
     m: dict[str, Any] = {"scenario": run.get("scenario"), "controller": run.get("controller")}
     ends = [e for e in log.events if e.message.startswith("run end:")]
-    plant = {e.message.split(":", 1)[1].strip() for e in log.events if e.message.startswith("plant event:")}
-    m["completed"] = (ends[-1].message.endswith("completed") and not plant) if ends else False
+    plant: dict[str, float] = {}
+    for e in log.events:
+        if e.message.startswith("plant event:"):
+            plant.setdefault(e.message.split(":", 1)[1].strip(), e.t_s)
+    ended = any(name in plant for name in ENDING)
+    m["completed"] = (ends[-1].message.endswith("completed") and not ended) if ends else False
     for name in PLANT_EVENTS:
         m[name] = name in plant
+        m[f"{name}_t_s"] = plant.get(name)
+    m["plant"] = json.loads(run.get("plant") or "{}")  # the plant-only parameters of the run
     if log.has("/mode"):  # the vehicle's modes: it flew if it was ever armed in AUTO
         md = log.series["/mode"]
         m["armed"] = any(a > 0.5 and mode == "AUTO" for a, mode in zip(md["armed"], md["mode"]))
@@ -66,9 +74,12 @@ def log_metrics(log: LogData) -> dict[str, Any]:
     if log.has(pressure) and log.has("/truth"):
         n = aligned(log, pressure, "/truth")
         pr, tr = log.series[pressure], log.series["/truth"]
-        fan_max = log.param("fan_max_rpm")
+        fan_max = m["plant"].get("fan_max_rpm", log.param("fan_max_rpm"))
         m.update(pressure_metrics(pr["dp_pa"][:n], pr["dp_min_pa"][:n], tr["fan_rpm"][:n],
                                   float(fan_max) if fan_max is not None else math.nan))
+        true_min = pr["dp_min_true_pa"][:n] if "dp_min_true_pa" in pr else pr["dp_min_pa"][:n]
+        if true_state and n:
+            m["min_true_margin_pa"] = float(np.min(pr["dp_pa"][:n] - true_min))
     if log.has("/commands"):
         m["saturated_share"] = float(np.mean(log.series["/commands"]["saturated"]))
     m["estimator"] = log.param("estimator")

@@ -15,6 +15,7 @@ the companion's own channels (companion/logchannels.py), the world's /truth and 
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -31,6 +32,7 @@ from companion.model import RobotModel
 from companion.params import Params
 from companion.trajectory import tracking_errors
 from sitl.companion_sim import SimHardware
+from sitl.plant_layout import ENDING_EVENTS, EVENT_NAMES
 from sitl.plant_truth import plant_differences, truth_params
 from sitl.metrics import EstimatorMetrics, pressure_metrics, tracking_metrics
 from sitl.scenario import Scenario
@@ -47,10 +49,11 @@ class RunResult:
     log_path: str | None = None
 
 
-def _open_log(path, scenario: Scenario, p: Params) -> McapLog:
+def _open_log(path, scenario: Scenario, p: Params, truth: Params) -> McapLog:
     log = McapLog(path, encoding="cdr")
     log.metadata("run", {"scenario": scenario.name, "controller": p.controller,
-                         "duration_s": scenario.duration_s, "source": scenario.source})
+                         "duration_s": scenario.duration_s, "source": scenario.source,
+                         "plant": json.dumps(plant_differences(p, truth))})  # plant-only values
     log.metadata("params", p.as_dict())
     if scenario.source and Path(scenario.source).exists():
         log.attachment("scenario.toml", Path(scenario.source).read_bytes(), "application/toml")
@@ -127,15 +130,17 @@ def fly(app: Companion, hw, scenario: Scenario, log: McapLog | None = None) -> F
         if est_m is not None:
             est_m.add(r.estimate, tr, est.covariance)
         if log and app.log.logged:
-            _log_truth(log, r.t_s, tr, (ex, ey, epsi, tr.dp_pa, dp_min_true))
+            _log_truth(log, r.t_s, tr, (ex, ey, epsi, tr.dp_pa, dp_min_believed, dp_min_true))
         new = new_events()
         if new:
             for name, te in new:
                 app.events.append((te, "error", name))
                 if log:
                     log.event(te, f"plant event: {name}", "error")
-            ended_by = new[0][0]
-            break
+            ending = [name for name, _ in new if name in ENDING_EVENTS]
+            if ending:  # a slipping track alone does not end the run
+                ended_by = ending[0]
+                break
         if can_lose and hw.lost:  # a simulator process gone: nothing more to fly
             ended_by = "lost"
             break
@@ -151,7 +156,7 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
     truth = truth_params(p, {**scenario.plant, **(plant or {})})
     init = scenario.initial
     hw = SimHardware(p, init.x_m, init.y_m, init.psi_rad, plant=truth)
-    log = _open_log(mcap_path, scenario, p) if mcap_path else None
+    log = _open_log(mcap_path, scenario, p, truth) if mcap_path else None
     app = Companion(ParamStore(p, None), hw, None, mcap=log)
     f = fly(app, hw, scenario, log)
     sim_time = hw.plant.truth().t_s
@@ -159,10 +164,11 @@ def run(scenario: Scenario, params: Params | None = None, *, mcap_path: str | Pa
         log.event(sim_time, f"run end: {'ended by ' + f.ended_by if f.ended_by else 'completed'}")
         log.close()
     s = f.series.arrays()
-    plant_events = set(hw.plant.events)
+    plant_events = hw.plant.events
     m: dict[str, Any] = {"scenario": scenario.name, "controller": p.controller,
                          "completed": f.ended_by is None, "armed": f.refused is None,
-                         **{name: name in plant_events for name in ("detached", "tipped", "slid")}}
+                         **{name: name in plant_events for name in EVENT_NAMES},
+                         **{f"{name}_t_s": plant_events.get(name) for name in EVENT_NAMES}}
     m.update(tracking_metrics(s["t_s"], s["ey_m"], s["epsi_rad"]))
     m["converged"] = m["settling_time_s"] is not None and f.ended_by is None
     m.update(pressure_metrics(s["dp_pa"], s["dp_min_pa"], s["fan_rpm"], truth.fan_max_rpm))

@@ -28,8 +28,9 @@ from sitl.sensors import SensorSuite
 #: the /truth channel of the world's logs (the plant's state, as sitl/plant.py names it)
 TRUTH_FIELDS = ("x_m", "y_m", "psi_rad", "vx_mps", "vy_mps", "psi_dot_rps", "omega1_rps",
                 "omega2_rps", "fan_rpm", "dp_pa", "fn1_n", "fn2_n")
-#: the /tracking channel: the true state against the reference the controllers were given
-TRACKING_FIELDS = ("ex_m", "ey_m", "epsi_rad", "dp_pa", "dp_min_pa")
+#: the /tracking channel: the true state against the reference the controllers were given;
+#: dp_min at the true heading as the controllers' model has it and as the plant's is
+TRACKING_FIELDS = ("ex_m", "ey_m", "epsi_rad", "dp_pa", "dp_min_pa", "dp_min_true_pa")
 
 
 def holding_start(p: Params, psi_rad: float, belief: Params | None = None) -> tuple[float, float]:

@@ -14,7 +14,7 @@ from scipy.integrate import quad
 from scipy.optimize import brentq
 
 from companion.params import Params
-from sitl.plant import IOM1, IOM2, IVX, IVY, IWZ, Plant, seal_points
+from sitl.plant import IOM1, IOM2, IVX, IVY, IWZ, SLIDE_DISTANCE_M, SLIP_TIME_S, Plant, seal_points
 
 UP, SIDE, DOWN = math.pi / 2, 0.0, -math.pi / 2
 
@@ -126,12 +126,16 @@ def test_slides_below_slip_threshold(psi):
     print(f"\nslide psi={math.degrees(psi):.0f}: Y {t.y_m:.3f} m, events {ev}")
     assert t.y_m < -0.1
     assert "slid" in ev and "tipped" not in ev and "detached" not in ev
-    assert 0.5 <= ev["slid"] < 0.7  # 0.05 m/s is reached within ~0.05 s, then 0.5 s held
     # sliding fast, friction is saturated: a = g - (mu Fp + mu_delta Fp / k_s) / m, with the
     # lateral coefficients when the robot slides sideways (the paper's dp_slip uses mu only)
     Fp = dp * p.Ap
     mu, mud = (p.mu, p.mu_delta) if psi == UP else (p.mu_t, p.mu_delta_t)
     a_hand = p.g - (mu * Fp + mud * Fp / p.k_s) / p.m
+    # 'slid' once the slide has covered SLIDE_DISTANCE_M: 0.5 a t^2 = D, plus the few tens of
+    # ms the tracks' shear takes to let go
+    assert ev["slid"] == pytest.approx(math.sqrt(2.0 * SLIDE_DISTANCE_M / a_hand), abs=0.04)
+    # the stopped tracks skid against the wall as the body slides: a slipping track too
+    assert ev["track_slip"] == pytest.approx(SLIP_TIME_S + 0.05, abs=0.05)
     plant.step(0, 0, plant.fan_hold_rpm, 1)
     o = plant.truth()
     # wall-frame acceleration of the centre (only gravity's part is along Y)
@@ -287,7 +291,8 @@ def test_detaches_from_ceiling():
     # driving there the seal drag (mu_delta Fp / k_s ~ 3 N) exceeds the tracks' grip
     # (mu (Fp - G) ~ 1.5 N): the tracks spin, the robot does not follow
     run(plant, 2, 2, 1.0)
-    assert "slid" in plant.events and abs(plant.state[IVX]) < 0.01
+    assert "track_slip" in plant.events and "slid" not in plant.events  # spinning in place
+    assert abs(plant.state[IVX]) < 0.01
 
 
 # --- 6. integration -----------------------------------------------------------------------
@@ -367,3 +372,39 @@ def test_cached_kernel_matches_its_source():
     np.testing.assert_allclose(source.state, compiled.state, rtol=1e-9, atol=1e-12, err_msg=hint)
     np.testing.assert_allclose(source.out, compiled.out, rtol=1e-7, atol=1e-9, err_msg=hint)
     assert source.events == compiled.events, hint
+
+
+@pytest.mark.parametrize("psi", [UP, SIDE])
+def test_fan_failed_on_a_vertical_wall_detaches_and_falls_no_faster_than_free_fall(psi):
+    """Issue 12: with the fan off the chamber empties; the robot slides, then the wall no
+    longer carries it ('detached' below DETACH_LOAD_FRAC of its weight) and it falls as a
+    free body: its speed never exceeds g t."""
+    from sitl.plant import DETACH_LOAD_FRAC
+
+    p = Params()
+    plant = Plant.steady(p, 2.0 * 2200.0, psi=psi)
+    sub = int(p.plant_rate_hz / 100)
+    vmax_excess = 0.0
+    for k in range(500):  # 5 s at 100 Hz, fan commanded off
+        plant.step(0.0, 0.0, 0.0, sub)
+        tr = plant.truth()
+        vmax_excess = max(vmax_excess, math.hypot(tr.vx_mps, tr.vy_mps) - p.g * tr.t_s)
+    ev = plant.events
+    assert "detached" in ev and ev["detached"] < 2.0, ev
+    assert "slid" in ev and ev["slid"] < ev["detached"]
+    assert vmax_excess < 0.05
+    # detached: the normal load is below the declared share of the weight
+    assert plant.truth().dp_pa * p.Ap < DETACH_LOAD_FRAC * p.G
+
+
+def test_a_spinning_track_does_not_end_a_run():
+    from sitl import scenario
+    from sitl.runner import run as fly
+
+    s = scenario.load("paper_straight")
+    # a seal five times as draggy as believed: the tracks spin first (4.8 s), the body slides
+    # later (5.7 s); the run went on past the spinning track and ended at the slide
+    m = fly(s, s.make_params().replace(estimator="truth"), keep_series=False,
+            plant={"mu_delta": 1.5}).metrics
+    assert m["track_slip"] and m["slid"] and not m["completed"]
+    assert m["track_slip_t_s"] + 0.5 < m["slid_t_s"]
