@@ -72,6 +72,8 @@ class Companion:
         self.home = Pose(e.x_m, e.y_m, e.psi_rad)
         factory = LocalLink if link is None else mavlink_endpoint(link) if isinstance(link, str) else link
         self.vehicle = factory(self, store, clock=wall_clock, log=self._log, on_command=self._command_logged)
+        if self.log is not None:  # a full disk stops the log, not the robot: say so
+            self.log.on_stop = lambda text: self._say(2, text)
         self.failsafes = build_failsafes(self, self._failsafe_event)
         self.tick_wall: list[float] = []  # wall time of each loop iteration start (bench)
         self._stop = False

@@ -9,15 +9,25 @@ Topics (fields in units as named; log_time is hardware time plus the log's epoch
 - /mavlink/commands: each command received and its result; /mavlink/mission: each mission
   stored;
 - /events (foxglove.Log): every STATUSTEXT, mode change and failsafe.
+
+Bounded: the per-message channels (/mode, /mavlink/commands, /mavlink/mission, /events) are
+rate-limited, a token bucket per kind of record on the wall clock (``RateLimit``: log_msg_rate_hz
+with bursts of log_msg_burst; a stored mission at a tenth of it), so a flood of commands cannot
+fill the disk; what is dropped is counted and logged ("log dropped N ..."), at the next record
+let through or within a second. A write that fails (OSError: the disk is full) stops the log,
+not the robot: the log is abandoned, every later call is a no-op, and ``on_stop(text)`` (the
+vehicle's STATUSTEXT) says so once.
 ``sitl run`` writes these same channels through this same writer, beside the world's own
 (/truth, /tracking: sitl/world.py), so ``sitl review`` reads a run and a flight alike.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from pathlib import Path
+from typing import Callable
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -81,6 +91,10 @@ def declare(log: McapLog) -> McapLog:
     return log
 
 
+#: log_msg_rate_hz / log_msg_burst when the log was not opened with the parameters (open_log)
+DEFAULT_MSG_RATE_HZ, DEFAULT_MSG_BURST = 10.0, 50
+
+
 def open_log(path: Path, now_s: float, params: Params, extra: dict | None = None) -> McapLog:
     """The companion's MCAP log aboard: log_time = hardware time + the UTC time of hardware
     time 0 (``now_s`` is the hardware time now), fsync every 2 s."""
@@ -93,19 +107,116 @@ def open_log(path: Path, now_s: float, params: Params, extra: dict | None = None
     log.metadata("params", {k: str(v) for k, v in params.as_dict().items()})
     if extra:
         log.metadata("companion", {k: str(v) for k, v in extra.items()})
+    log.msg_limits = (params.log_msg_rate_hz, params.log_msg_burst)  # read by CompanionLog
     return declare(log)
+
+
+class RateLimit:
+    """Token buckets, one per key: ``allow(key)`` takes a token (rate per second, up to
+    ``burst`` saved) or counts the record as dropped. ``take_dropped(key)`` -> (count, since)
+    of the records dropped since the last call, once the key may write again (or a second
+    after the first drop, ``due``)."""
+
+    def __init__(self, rate_hz: float, burst: int, clock: Callable[[], float] = time.monotonic) -> None:
+        self.rate, self.burst, self.clock = float(rate_hz), float(burst), clock
+        self._b: dict[tuple, list[float]] = {}  # key -> [tokens, time of the last refill]
+        self.dropped: dict[tuple, list[float]] = {}  # key -> [count, time of the first]
+        self.total_dropped = 0
+
+    def allow(self, key: tuple, rate_scale: float = 1.0) -> bool:
+        now = self.clock()
+        b = self._b.get(key)
+        if b is None:
+            b = self._b[key] = [self.burst, now]
+        b[0] = min(self.burst, b[0] + (now - b[1]) * self.rate * rate_scale)
+        b[1] = now
+        if b[0] >= 1.0:
+            b[0] -= 1.0
+            return True
+        d = self.dropped.setdefault(key, [0, now])
+        d[0] += 1
+        self.total_dropped += 1
+        return False
+
+    def due(self) -> list[tuple]:
+        """Keys whose drops are a second old (the flood may have stopped: report them)."""
+        now = self.clock()
+        return [k for k, (n, t0) in self.dropped.items() if n and now - t0 >= 1.0]
+
+    def take_dropped(self, key: tuple) -> tuple[int, float]:
+        n, t0 = self.dropped.pop(key, (0, 0.0))
+        return int(n), self.clock() - t0
+
+
+def _guarded(fn):
+    """A CompanionLog call that stops the log, not the caller, when the disk refuses a write."""
+    @functools.wraps(fn)
+    def call(self, *a, **kw):
+        if self.stopped is not None:
+            return None
+        try:
+            return fn(self, *a, **kw)
+        except OSError as e:
+            self._stop(e)
+            return None
+    return call
 
 
 class CompanionLog:
     """Writes the companion's channels: one control period every ``every`` ticks, and the
-    vehicle's mode changes, commands, missions and events as they happen."""
+    vehicle's mode changes, commands, missions and events as they happen, rate-limited
+    (``limit``: RateLimit). ``stopped``: None, or why the log stopped (a write failed);
+    ``on_stop(text)`` is called once then (the vehicle's STATUSTEXT)."""
 
-    def __init__(self, log: McapLog, ctrl_rate_hz: float, log_rate_hz: float) -> None:
+    def __init__(self, log: McapLog, ctrl_rate_hz: float, log_rate_hz: float, *,
+                 clock: Callable[[], float] = time.monotonic,
+                 on_stop: Callable[[str], None] | None = None) -> None:
         self.mcap = log
         self.set_rate(ctrl_rate_hz, log_rate_hz)
         self._n = 0
         self.logged = False
         self._mode_key = None
+        rate, burst = getattr(log, "msg_limits", (DEFAULT_MSG_RATE_HZ, DEFAULT_MSG_BURST))
+        self.limit = RateLimit(rate, burst, clock)
+        self.stopped: str | None = None
+        self._on_stop = on_stop
+
+    @property
+    def on_stop(self) -> Callable[[str], None] | None:
+        return self._on_stop
+
+    @on_stop.setter
+    def on_stop(self, fn: Callable[[str], None] | None) -> None:
+        """Set once the vehicle can speak; a log that stopped before is reported then."""
+        self._on_stop = fn
+        if self.stopped is not None:
+            self._say_stopped()
+
+    def _stop(self, e: OSError) -> None:
+        self.stopped = f"log stopped: {e.strerror or e}"[:50]  # a STATUSTEXT holds 50 characters
+        self.mcap.abandon()
+        self._say_stopped()
+
+    def _say_stopped(self) -> None:
+        if self._on_stop is None:
+            return
+        try:
+            self._on_stop(self.stopped)
+        except Exception:  # noqa: BLE001 - telling the ground station must not stop the caller either
+            pass
+
+    def _allow(self, t: float, key: tuple, rate_scale: float = 1.0) -> bool:
+        """A per-message record on ``key``: report what was dropped on it first, if anything."""
+        if not self.limit.allow(key, rate_scale):
+            return False
+        self._report(t, key)
+        return True
+
+    def _report(self, t: float, key: tuple) -> None:
+        n, span = self.limit.take_dropped(key)
+        if n:
+            self.mcap.event(t, f"log dropped {n} {'/'.join(map(str, key))} records in {span:.1f} s "
+                               "(rate limit log_msg_rate_hz)", "warning", "log")
 
     def set_rate(self, ctrl_rate_hz: float, log_rate_hz: float) -> None:
         self.every = max(1, int(round(ctrl_rate_hz / log_rate_hz)))
@@ -117,8 +228,12 @@ class CompanionLog:
         self._n = (self._n + 1) % self.every
         return self.logged
 
+    @_guarded
     def tick(self, r: TickRecord) -> None:
         lg, t, est, cmd = self.mcap, r.t_s, r.estimate, r.command
+        if self.limit.dropped:
+            for key in self.limit.due():
+                self._report(t, key)
         lg.write("/estimate", t, (est.x_m, est.y_m, est.psi_rad, est.v_mps, est.psi_dot_rps,
                                   est.vy_mps, float(est.health), est.pos_sigma_m, est.psi_sigma_rad))
         lg.write_pose(t, est.x_m, est.y_m, est.psi_rad, child="base_link_estimate")
@@ -131,13 +246,16 @@ class CompanionLog:
                                   float(cmd.saturated), r.fan_rpm))
         lg.write("/pressure", t, (r.dp_pa, r.fan.setpoint_pa, r.dp_min_pa, r.dp_pa - r.dp_min_pa))
 
+    @_guarded
     def mode(self, t: float, mode: str, armed: bool, current: int, state: int, failsafe: bool,
              reason: str) -> None:
         """A /mode record if anything in it changed since the last one."""
         key = (mode, armed, current, state, failsafe)
         if key == self._mode_key:
             return
-        self._mode_key = key
+        self._mode_key = key  # kept even when dropped: mode_item follows the vehicle
+        if not self._allow(t, ("/mode",)):
+            return
         self.mcap.write_json("/mode", t, {"t_s": t, "mode": mode, "armed": armed,
                                           "mission_current": current, "mission_state": state,
                                           "failsafe": failsafe, "reason": reason})
@@ -147,8 +265,11 @@ class CompanionLog:
         """The mission item of the last /mode record."""
         return None if self._mode_key is None else self._mode_key[2]
 
+    @_guarded
     def command(self, t: float, cmd: int, params, source: tuple[int, int], result: int,
                 why: str | None) -> None:
+        if not self._allow(t, ("/mavlink/commands",)):
+            return
         name, rname = command_name(cmd), result_name(result)
         self.mcap.write_json("/mavlink/commands", t, {
             "t_s": t, "command": cmd, "name": name, "params": [_finite_or_none(v) for v in params],
@@ -156,15 +277,26 @@ class CompanionLog:
         self.mcap.event(t, f"command {name}: {rname}" + (f" ({why})" if why else ""),
                         "info" if result == 0 else "warning", "mavlink")
 
+    @_guarded
     def mission(self, t: float, items) -> None:
+        if not self._allow(t, ("/mavlink/mission",), 0.1):
+            return
         self.mcap.write_json("/mavlink/mission", t, {"t_s": t, "count": len(items), "items": [
             {"seq": it.seq, "frame": it.frame, "command": it.command,
              "params": [None if math.isnan(v) else v for v in (it.param1, it.param2, it.param3, it.param4)],
              "x": it.x, "y": it.y} for it in items]})
 
+    @_guarded
     def event(self, t: float, text: str, severity: str, source: str = "companion") -> None:
-        self.mcap.event(t, text, severity if severity in LEVELS else "info", source)
+        level = severity if severity in LEVELS else "info"
+        if self._allow(t, ("/events", source, level)):
+            self.mcap.event(t, text, level, source)
 
+    @_guarded
     def close(self, t: float) -> None:
+        for key in list(self.limit.dropped):
+            self._report(t, key)
+        if self.limit.total_dropped:
+            self.mcap.metadata("log_dropped", {"records": self.limit.total_dropped})
         self.mcap.event(t, "companion closed", "info", "companion")
         self.mcap.close()

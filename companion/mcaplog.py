@@ -362,6 +362,23 @@ class McapLog:
             os.fsync(self._f.fileno())
         self._f.close()
 
+    def abandon(self) -> None:
+        """Stop writing without finishing the file (the disk is full: a write raised). What
+        reached the disk stays readable as far as it goes (companion/mcap_recover.py); the
+        descriptor is closed whatever the buffered bytes do."""
+        if self._closed:
+            return
+        self._closed = True
+        OPEN_LOGS.discard(self)
+        self._new_chunk()
+        try:
+            self._f.close()  # flushes the buffer first: may raise again
+        except OSError:
+            try:
+                os.close(self._f.fileno())
+            except (OSError, ValueError):
+                pass
+
     def __enter__(self) -> "McapLog":
         return self
 

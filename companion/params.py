@@ -123,6 +123,15 @@ COMPANION_SPECS = register((
     param("log_rate_hz", 50.0, "Hz", 1.0, 1000.0, "sim",
        "Rate of the numeric series in a run's MCAP log (events are logged when they happen). "
        "Chosen: 50 Hz resolves the sprocket loop's 50 ms lag; logging costs time per message."),
+    param("log_msg_rate_hz", 10.0, "Hz", 0.1, 100.0, "sim",
+       "Rate limit of each kind of per-message log record (/mavlink/commands, /mode, each source "
+       "and level of /events; a stored mission at a tenth of it), wall clock; what is dropped is "
+       "counted in the log (companion/logchannels.py). Chosen: a command flood was 92 KB/s "
+       "(330 MB/h) unlimited; at 10/s a flood adds under 2 KB/s, and no ground station asks "
+       "10 commands a second. Read when the log opens."),
+    param("log_msg_burst", 50, "-", 1, 10000, "sim",
+       "Records of one kind let through at once before the rate limit acts (a mission upload's "
+       "burst of events, a few mode changes). Chosen."),
     param("estimator", "ekf", "-", None, None, "sim",
        "What the controllers see: 'ekf' the estimator fed by the sensor models; 'truth' what an "
        "ideal estimator of the sensed states gives (the plant's true pose, speed and yaw rate; "

@@ -9,7 +9,8 @@ The Estimator composes:
 - estimator/horizon.py: the delayed-horizon buffer (measurements fused in time-stamp order
   at t - ekf_delay_s);
 - estimator/output.py: the output predictor, horizon state and covariance carried to t;
-- estimator/monitors.py: the gyro consistency check and the health verdict.
+- estimator/monitors.py: the consistency checks (gyro against gravity, UWB against the
+  encoders) and the health verdict.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from estimator.aid_sources.pressure import PressureGauge
 from estimator.aid_sources.uwb import UwbAiding, h_uwb_vel, jacobian_uwb_vel  # noqa: F401
 from estimator.filter import UnicycleEKF
 from estimator.horizon import DelayBuffer
-from estimator.monitors import GyroCheck, health
+from estimator.monitors import GyroCheck, GyroFailCheck, OdometryCheck, health
 from estimator.output import carry_state, output_covariance
 from estimator.params import resolve
 from common.angles import wrap_pi
@@ -41,8 +42,8 @@ _KINDS = (UwbMeasurement, ImuMeasurement, EncoderMeasurement, PressureMeasuremen
 
 _STATS = ("predict_steps", "uwb_fused", "uwb_rejected", "uwb_resets", "uwb_vel_fused",
           "uwb_vel_rejected", "yaw_fused", "yaw_rejected", "gyro_fused", "acc_fused",
-          "acc_rejected", "acc_skipped", "gyro_faults", "enc_fused", "late", "dropped_late",
-          "dropped_overflow")
+          "acc_rejected", "acc_skipped", "gyro_faults", "gyro_failures", "enc_fused", "late",
+          "dropped_late", "dropped_overflow")
 
 
 class Estimator:
@@ -55,7 +56,8 @@ class Estimator:
     estimate() -> StateEstimate at the last predict time (output predictor).
     covariance: NX x NX covariance at that time (horizon P propagated over the lag).
     horizon() -> (t_h, x, P) of the filter itself (for consistency checks).
-    health() -> (Health, reasons) at the horizon.
+    health() -> (Health, reasons) at the horizon; FAILED with 'gyro' / 'position' while a
+      sensor is plainly wrong (gyro_failed, position_failed; estimator/monitors.py).
     stats: counts (uwb_fused, uwb_rejected, uwb_resets, late, ...).
     reset(state, t_s=None): restart from a StateEstimate or pose.
     """
@@ -99,6 +101,8 @@ class Estimator:
         self.enc = EncoderAiding(p, ekf, st, t0)
         self.gauge = PressureGauge(p, self.ss)
         self.gyro_check = GyroCheck(p, ekf, st)
+        self.gyro_fail = GyroFailCheck(p, ekf)
+        self.odo = OdometryCheck(p)
         self._out: StateEstimate | None = None
         self._out_P: np.ndarray | None = None
 
@@ -112,6 +116,8 @@ class Estimator:
     # the monitors' flags and the gauge's latest reading, read-only
     heading_nis = property(attrgetter("gravity.nis"), doc="The gravity heading's running NIS.")
     gyro_fault = property(attrgetter("gyro_check.fault"), doc="The gyro check's last window failed.")
+    gyro_failed = property(attrgetter("gyro_fail.failed"), doc="The gyro is plainly wrong (out of the filter).")
+    position_failed = property(attrgetter("odo.failed"), doc="UWB and the encoders disagree grossly.")
     baro_frozen = property(attrgetter("gauge.frozen"), doc="The gauge repeats its value.")
     last_dp_pa = property(attrgetter("gauge.last_dp_pa"), doc="The latest gauge reading (NaN before one).")
     last_dp_t_s = property(attrgetter("gauge.last_dp_t_s"), doc="Its time stamp.")
@@ -148,6 +154,8 @@ class Estimator:
             raise TypeError(f"estimator cannot use a {type(m).__name__}")
         t = m.t_s
         self._out = None
+        if type(m) is ImuMeasurement:
+            self._check_gyro(m)
         if t < self.t_h:
             if self.t_h - t > self.p.ekf_late_max_s:
                 self.stats["dropped_late"] += 1
@@ -161,36 +169,63 @@ class Estimator:
     # --- fusion --------------------------------------------------------------------------
     def _fuse(self, m: Any) -> None:
         if isinstance(m, ImuMeasurement):
-            self.imu.fuse(m)
-            g = self.gravity.fuse(m)
-            if g is not None:
-                self.gyro_check.step(m.t_s, m.yaw_rate_rps, *g)
+            self._fuse_imu(m)
         elif isinstance(m, EncoderMeasurement):
             self.enc.fuse(m)
+            x = self.ekf.x
+            self.odo.enc(m.t_s, self.enc.speed(m) / self.enc.track_ratio(x), x[IPSI],
+                         x[IVY] + self.ss.vy(x[IPSI], x[IV], x[IW]))
         elif isinstance(m, UwbMeasurement):
-            self.uwb.fuse(m)
+            outcome, r = self.uwb.fuse(m)
+            if outcome == "fused":
+                self.odo.fix(m.t_s, m.x_m, m.y_m, r)
+            elif outcome == "reset":
+                self.odo.reset(m.t_s, m.x_m, m.y_m, r)
         elif isinstance(m, PressureMeasurement):
             self.gauge.take(m)
         else:
             raise TypeError(f"estimator cannot use a {type(m).__name__}")
+
+    def _check_gyro(self, m: ImuMeasurement) -> None:
+        """The gross gyro check, on arrival (estimator/monitors.py GyroFailCheck)."""
+        gf = self.gyro_fail
+        ev = gf.step(m.t_s, m.yaw_rate_rps, m.accel_x_mps2, m.accel_y_mps2)
+        if ev == "failed":
+            self.stats["gyro_failures"] += 1
+            gf.reset_filter(self.t_h)
+        elif ev == "cleared":
+            self.gyro_check.restart()
+
+    def _fuse_imu(self, m: ImuMeasurement) -> None:
+        """Gyro (unless it is out), IMU yaw, gravity heading; while the gyro is in, the fine
+        gyro check."""
+        gyro_in = not self.gyro_fail.failed
+        self.imu.fuse(m, use_gyro=gyro_in)
+        g = self.gravity.fuse(m)
+        if g is not None and gyro_in:
+            self.gyro_check.step(m.t_s, m.yaw_rate_rps, *g)
 
     # --- output --------------------------------------------------------------------------
     def health(self) -> tuple[Health, tuple[str, ...]]:
         p = self.p
         last = (("uwb", self.uwb.last_t, p.ekf_uwb_timeout_s), ("imu", self.imu.last_t, p.ekf_imu_timeout_s),
                 ("enc", self.enc.last_t, p.ekf_enc_timeout_s))
-        return health(p, self.t_h, self.ekf.P, last, self.gravity.nis, self.gyro_check.fault, self.gauge.frozen)
+        self.odo.age(self.t_h)
+        failed = (("gyro",) if self.gyro_fail.failed else ()) + (("position",) if self.odo.failed else ())
+        return health(p, self.t_h, self.ekf.P, last, self.gravity.nis, self.gyro_check.fault, self.gauge.frozen,
+                      failed)
 
     def _output(self) -> None:
         """The output predictor's state and covariance at t_now (estimator/output.py)."""
         x, p = self.ekf.x, self.p
         t_end = self.t_now
+        gyro_in = not self.gyro_fail.failed
         X, Y, psi, v, w, vy = carry_state(x, self.t_h, t_end, self._buf.items, self.ss, self.enc,
-                                          p.ekf_slip_mean)
+                                          p.ekf_slip_mean, gyro_in, p.ekf_gyro_out_gate_rps)
         lag = t_end - self.t_h
         if lag > 0.0:
             self._out_P = output_covariance(p, x, self.ekf.P, self.ss, self.enc.track_ratio(x), lag,
-                                            vy_variance(p, x[IW]))
+                                            vy_variance(p, x[IW]), gyro_in)
         else:
             self._out_P = self.ekf.P.copy()
         P = self._out_P

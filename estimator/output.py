@@ -23,16 +23,21 @@ import numpy as np
 from common.messages import EncoderMeasurement, ImuMeasurement
 from estimator.aid_sources.encoders import EncoderAiding
 from estimator.process import (IB, IPSI, IS, IV, IW, IX, IY, NX, advance_pose, jacobian_f,
-                               slow_state_noise)
+                               process_noise, slow_state_noise)
 from estimator.sideslip import SideslipModel
 
 
 def carry_state(x: np.ndarray, t_h: float, t_end: float, records: Iterable[tuple[float, int, Any]],
-                ss: SideslipModel, enc: EncoderAiding,
-                slip_mean: float) -> tuple[float, float, float, float, float, float]:
+                ss: SideslipModel, enc: EncoderAiding, slip_mean: float,
+                use_gyro: bool = True,
+                gyro_gate: float = math.inf) -> tuple[float, float, float, float, float, float]:
     """(X, Y, psi, v, w, vy) at t_end from the horizon state x at t_h, integrated through the
-    buffered records (time-ordered) up to t_end."""
+    buffered records (time-ordered) up to t_end. use_gyro False (the gyro is out): the yaw
+    rate stays the filter's; so it does for a gyro sample further than gyro_gate from the
+    filter's yaw rate (a gyro failing: the gross check needs a few samples to say so, and the
+    output must not turn by them meanwhile)."""
     X, Y, psi, v, w, b, dvy = (float(a) for a in x[:IS])
+    w_h = w
     slip = 1.0 + slip_mean + float(x[IS])
     t = t_h
     vy = dvy + ss.vy(psi, v, w)
@@ -44,6 +49,8 @@ def carry_state(x: np.ndarray, t_h: float, t_end: float, records: Iterable[tuple
             X, Y, psi = advance_pose(X, Y, psi, v, vy, w, dt)
             t = t_m
         if type(m) is ImuMeasurement:
+            if not use_gyro or abs(m.yaw_rate_rps - b - w_h) > gyro_gate:
+                continue
             w = m.yaw_rate_rps - b
         elif type(m) is EncoderMeasurement:
             v = enc.speed(m) / (slip + enc.slip_sin * math.sin(psi))
@@ -57,14 +64,18 @@ def carry_state(x: np.ndarray, t_h: float, t_end: float, records: Iterable[tuple
 
 
 def output_covariance(p: Any, x: np.ndarray, P: np.ndarray, ss: SideslipModel, k: float,
-                      lag: float, vy_var: float) -> np.ndarray:
+                      lag: float, vy_var: float, use_gyro: bool = True) -> np.ndarray:
     """Covariance of the output predictor's state ``lag`` s after the horizon (x, P); k is
     the track ratio 1 + i at x, vy_var the vy state's driving variance. The predictor runs
     on the measured yaw rate (gyro - b) and speed (encoders / (1 + slip)), not on the
     filter's w and v, so its heading error grows with the bias error and the gyro noise,
     its along-track error with the slip error and the encoder noise; vy and the position
-    noise evolve as in the filter."""
+    noise evolve as in the filter. use_gyro False (the gyro is out): the filter's own
+    prediction over the lag."""
     F = jacobian_f(x, lag, p.ekf_vy_tau_s, p.ekf_slip_tau_s, ss, p.ekf_yaw_bias_tau_s)
+    if not use_gyro:
+        P = F @ P @ F.T + process_noise(p, lag, vy_var)
+        return 0.5 * (P + P.T)
     v = x[IV]
     for row in (IX, IY):
         F[row, IB] = -F[row, IW]

@@ -147,6 +147,52 @@ ESTIMATOR_SPECS = register((
     param("ekf_gyro_check_corr", 10.0, "-", 1.0, 1000.0, "estimator",
        "Inflation of the averaged gravity-heading noise in the gyro check for its correlation "
        "(tens of ms against 10 ms samples: 2-5; margin for manoeuvres)."),
+    param("ekf_gyro_fail_rps", 0.5, "rad/s", 0.01, 100.0, "estimator",
+       "Gyro plainly wrong (health FAILED 'gyro', the gyro out of the filter): the heading it "
+       "integrates parts from the heading from gravity faster than this over ekf_gyro_fail_s. "
+       "Chosen: 100x the turn-on bias sigma (0.005 rad/s), twice the fastest turn of the shipped "
+       "scenarios (0.25 rad/s on the paper circle); smaller steps are the slow check's (DEGRADED, "
+       "bias re-learned)."),
+    param("ekf_gyro_fail_s", 0.2, "s", 0.02, 10.0, "estimator",
+       "Sliding window of that check. Chosen: a 10 rad/s step crosses the threshold within "
+       "3-4 samples; the gravity heading's noise over it stays a fraction of the 0.1 rad floor."),
+    param("ekf_gyro_fail_sigma", 10.0, "-", 1.0, 1000.0, "estimator",
+       "That threshold is also at least this many sigmas of the two gravity headings it "
+       "compares (their noise grows with the unmodelled acceleration in manoeuvres). Chosen: "
+       "'plainly' wrong, far beyond the gate's 4 sigma."),
+    param("ekf_gyro_fail_n", 3, "-", 1, 1000, "estimator",
+       "Consecutive gravity samples beyond the threshold before the gyro has failed (one bumped "
+       "accelerometer sample is not a gyro fault). 30 ms at 100 Hz."),
+    param("ekf_gyro_out_gate_rps", 1.5, "rad/s", 0.01, 100.0, "estimator",
+       "The output predictor skips a gyro sample further than this from the filter's yaw rate "
+       "(a gyro failing, before the gross check has its ekf_gyro_fail_n samples). Chosen: 2.5x "
+       "the largest such difference of the shipped scenarios on the plant (0.59 rad/s; 99.9% "
+       "under 0.51), so it never acts on a sound gyro."),
+    param("ekf_gyro_fail_clear_s", 2.0, "s", 0.0, 1000.0, "estimator",
+       "The gyro is taken back once it has agreed with gravity this long (a transient). Chosen."),
+    param("ekf_odo_check_s", 4.0, "s", 0.5, 1000.0, "estimator",
+       "Window of the UWB-against-encoders check: the displacement of the fused UWB fixes against "
+       "the encoders' dead reckoning (health FAILED 'position'). Chosen: long enough for the "
+       "averaged fixes' noise (3 cm) to be small against a robot's 0.2 m at 0.055 m/s."),
+    param("ekf_odo_check_avg", 5, "-", 1, 1000, "estimator",
+       "Fused UWB fixes averaged at each end of that window (0.1 s at the tag's 50 Hz)."),
+    param("ekf_odo_fail_m", 0.15, "m", 0.001, 100.0, "estimator",
+       "Floor of the disagreement over the window that makes UWB and the encoders inconsistent "
+       "(a stuck encoder at 0.055 m/s: 0.22 m in 4 s; outlier bursts are rejected fixes and do "
+       "not count). Chosen."),
+    param("ekf_odo_fail_frac", 0.5, "-", 0.0, 10.0, "estimator",
+       "Plus this fraction of the dead-reckoned distance: the track slip the prior and state "
+       "miss (measured on the plant: the PID weaving up the wall drives its tracks 40% faster "
+       "than the ground, 0.6 of the threshold at 0.25; all shipped scenarios under 0.5 of it)."),
+    param("ekf_odo_fail_sigma", 4.0, "-", 1.0, 1000.0, "estimator",
+       "The threshold is also at least this many sigmas of the averaged fixes' noise (with "
+       "ekf_uwb_sigma_m: 3 cm, below the floor)."),
+    param("ekf_uwb_fail_resets", 2, "-", 1, 1000, "estimator",
+       "This many position resets to UWB (each after ekf_uwb_reset_s of nothing but rejected "
+       "fixes) within ekf_uwb_fail_window_s: UWB and the dead reckoning keep parting, FAILED "
+       "'position'. One reset is a multipath spell; two in a row are not noise."),
+    param("ekf_uwb_fail_window_s", 10.0, "s", 1.0, 1e4, "estimator",
+       "Window of that count."),
     param("ekf_baro_freeze_n", 25, "-", 2, 100000, "estimator",
        "This many identical consecutive dp samples flag the gauge as frozen (noise at the Pa "
        "level makes exact repeats rare)."),

@@ -143,6 +143,10 @@ class SensorSuite:
         self._baro_last: float | None = None
 
     # --- faults -------------------------------------------------------------------------
+    def inject(self, fault: Fault) -> None:
+        """Schedule one more fault (fault injection in a running world, for tests)."""
+        self.faults += (fault,)
+
     def _fault(self, kind: str, t: float) -> bool:
         return any(f.kind == kind and f.active(t) for f in self.faults)
 

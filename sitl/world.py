@@ -23,7 +23,7 @@ from companion.suction import SuctionController
 from mission.reference import Pose
 from sitl.hil_codec import WireCodec
 from sitl.plant import Plant
-from sitl.sensors import SensorSuite
+from sitl.sensors import Fault, SensorSuite
 
 #: the /truth channel of the world's logs (the plant's state, as sitl/plant.py names it)
 TRUTH_FIELDS = ("x_m", "y_m", "psi_rad", "vx_mps", "vy_mps", "psi_dot_rps", "omega1_rps",
@@ -62,6 +62,11 @@ class SimWorld:
 
     def truth(self):
         return self.plant.truth()
+
+    def inject(self, fault: Fault) -> None:
+        """Fault injection: a sensor fault (sitl/sensors.py Fault, e.g. a gyro bias step at
+        t_s) scheduled in the running world."""
+        self.sensors.inject(fault)
 
     def time(self, t_s: float) -> float:
         """A time as the wire carries it."""

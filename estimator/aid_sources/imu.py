@@ -1,7 +1,7 @@
 """IMU aiding: the gyro's yaw rate and the IMU's own yaw (its on-board fusion).
 
 - Gyro z = psi_dot + b_g, variance ekf_gyro_sigma_rps^2, not gated. Fused first: it is the
-  best-known and carries the bias.
+  best-known and carries the bias. Not fused while the gyro check finds it plainly wrong.
 - IMU yaw z = psi + b_yaw (b_yaw: its slow error, a state), innovation wrapped to
   (-pi, pi], gated on ekf_yaw_gate_chi2; skipped when the record's yaw is NaN.
 The accelerometer of the same record is the gravity source (aid_sources/gravity.py).
@@ -31,11 +31,13 @@ class ImuAiding:
         self.p, self.ekf, self.stats = p, ekf, stats
         self.last_t = t0
 
-    def fuse(self, m: ImuMeasurement) -> None:
+    def fuse(self, m: ImuMeasurement, use_gyro: bool = True) -> None:
+        """use_gyro False: the gyro is out (estimator/monitors.py GyroFailCheck), the yaw is fused."""
         p, ekf, st = self.p, self.ekf, self.stats
         self.last_t = max(self.last_t, m.t_s)
-        ekf.fuse_scalar(_H_GYRO, m.yaw_rate_rps - ekf.x[IW] - ekf.x[IB], p.ekf_gyro_sigma_rps ** 2, math.inf)
-        st["gyro_fused"] += 1
+        if use_gyro:
+            ekf.fuse_scalar(_H_GYRO, m.yaw_rate_rps - ekf.x[IW] - ekf.x[IB], p.ekf_gyro_sigma_rps ** 2, math.inf)
+            st["gyro_fused"] += 1
         if m.yaw_rad == m.yaw_rad:
             ok, _ = ekf.fuse_scalar(_H_YAW, wrap_pi(m.yaw_rad - ekf.x[IPSI] - ekf.x[IYB]),
                                     p.ekf_yaw_sigma_rad ** 2, p.ekf_yaw_gate_chi2)

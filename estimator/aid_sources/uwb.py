@@ -42,7 +42,8 @@ class UwbAiding:
         self.last_t = t0
         self.rejected_since: float | None = None
 
-    def fuse(self, m: UwbMeasurement) -> None:
+    def fuse(self, m: UwbMeasurement) -> tuple[str, float]:
+        """('fused' | 'rejected' | 'reset', the variance per axis used)."""
         p, ekf, st = self.p, self.ekf, self.stats
         sig = p.ekf_uwb_sigma_m
         if m.sigma_m == m.sigma_m and m.sigma_m > sig:
@@ -54,22 +55,22 @@ class UwbAiding:
         ok, _ = ekf.fuse_vector(_H_POS, innov, R, p.ekf_uwb_gate_chi2)
         if not ok:
             st["uwb_rejected"] += 1
-            self._rejected(m, r)
-            return
+            return ("reset" if self._rejected(m, r) else "rejected"), r
         st["uwb_fused"] += 1
         self.last_t = max(self.last_t, m.t_s)
         self.rejected_since = None
         if p.ekf_uwb_use_vel and m.vx_mps == m.vx_mps and m.vy_mps == m.vy_mps:
             self._fuse_velocity(m)
+        return "fused", r
 
-    def _rejected(self, m: UwbMeasurement, r: float) -> None:
+    def _rejected(self, m: UwbMeasurement, r: float) -> bool:
         """Count the rejection; after ekf_uwb_reset_s of nothing but rejections the filter
         has left the measurements behind: reset the position to this one, variance r."""
         if self.rejected_since is None:
             self.rejected_since = m.t_s
-            return
+            return False
         if m.t_s - self.rejected_since < self.p.ekf_uwb_reset_s:
-            return
+            return False
         ekf = self.ekf
         P = ekf.P
         P[:2, :] = 0.0
@@ -79,6 +80,7 @@ class UwbAiding:
         self.stats["uwb_resets"] += 1
         self.rejected_since = None
         self.last_t = max(self.last_t, m.t_s)
+        return True
 
     def _fuse_velocity(self, m: UwbMeasurement) -> None:
         p, ekf = self.p, self.ekf
