@@ -65,13 +65,13 @@ def write_report(out: Path = Path("docs/reproduction.md"), scenarios: list[str] 
     names = list(scenarios) if scenarios else list(QUICK_SCENARIOS if quick else PAPER_SCENARIOS)
     paper = {n: scenario.load(n).paper for n in names}
     detail = {(n, c): _detail_case(n, c) for n in names for c in CONTROLLERS}
-    res = run_cases([*anatomy_cases(names), *detail.values(), *rule_cases(quick), *choice_cases(quick)],
-                    workers)
+    res = run_cases([*anatomy_cases(names, quick), *detail.values(), *rule_cases(quick),
+                     *choice_cases(quick)], workers)
     runs = {k: res[c] for k, c in detail.items()}
 
     lines = section_header(defaults, quick)
     lines += headline(names, res, paper)
-    lines += section_anatomy(names, res, paper)
+    lines += section_anatomy(names, res, paper, quick)
     lines += section_paper(names, runs, figdir, out_dir)
     lines += section_rules(defaults, res, figdir, out_dir, quick)
     lines += section_choices(defaults, res, quick)

@@ -34,10 +34,12 @@ class Config:
         return Case.of(scenario, controller, {**dict(self.overrides), "estimator": MODES[mode]})
 
 
-def configs(controller: str) -> list[Config]:
+def configs(controller: str, quick: bool = False) -> list[Config]:
     """The paper's configuration, each addition that acts on this controller alone on top of
-    it, and ours (the defaults); ours once more on the oracle."""
+    it, and ours (the defaults); ours once more on the oracle. ``quick`` (the tests' cut-down
+    report) runs the single additions on the truth only."""
     paper = preset_overrides("paper")
+    alone = ("truth",) if quick else ("truth", "estimate")
     rows = [Config("paper (as printed)", tuple(sorted(paper.items())), ("truth", "estimate"))]
     for a in ADDITIONS:
         if controller not in a.controllers:
@@ -49,14 +51,15 @@ def configs(controller: str) -> list[Config]:
             ov.pop("reference_heading", None)
             rows.append(Config(label + " (with drivable heading; oracle)", tuple(sorted(ov.items())), ("oracle",)))
         else:
-            rows.append(Config(label, tuple(sorted(ov.items())), ("truth", "estimate")))
+            rows.append(Config(label, tuple(sorted(ov.items())), alone))
     rows.append(Config("ours (all additions)", (), ("truth", "estimate")))
     rows.append(Config("ours on the oracle", (), ("oracle",)))
     return rows
 
 
-def cases(names: list[str]) -> list[Case]:
-    return [cfg.case(n, c, m) for n in names for c in CONTROLLERS for cfg in configs(c) for m in cfg.modes]
+def cases(names: list[str], quick: bool = False) -> list[Case]:
+    return [cfg.case(n, c, m) for n in names for c in CONTROLLERS for cfg in configs(c, quick)
+            for m in cfg.modes]
 
 
 def settled_text(o: Outcome | None) -> str:
@@ -85,11 +88,12 @@ def _cell(res: dict[Case, Outcome], cfg: Config, name: str, ctrl: str, mode: str
     if mode == "truth" and "oracle" in cfg.modes:
         mode = "oracle"
     if mode not in cfg.modes:
-        return "n/a (needs the oracle)" if "oracle" in cfg.modes else "n/a"
+        return "n/a (needs the oracle)" if "oracle" in cfg.modes else "n/a (quick mode)"
     return settled_text(res.get(cfg.case(name, ctrl, mode)))
 
 
-def section_anatomy(names: list[str], res: dict[Case, Outcome], paper: dict[str, dict]) -> list[str]:
+def section_anatomy(names: list[str], res: dict[Case, Outcome], paper: dict[str, dict],
+                    quick: bool = False) -> list[str]:
     lines = ["", "## 3. Anatomy: the paper's controllers, each addition alone, all together", "",
              "Settling time (s) of each configuration (companion/presets.py; section 1 lists the "
              "additions), on the ideal estimate of the sensed states ('truth') and on the EKF fed "
@@ -108,7 +112,7 @@ def section_anatomy(names: list[str], res: dict[Case, Outcome], paper: dict[str,
                   f"with the runs on the {COMPARED_ON[kind]}.", ""]
         rows = []
         for ctrl in CONTROLLERS:
-            for cfg in configs(ctrl):
+            for cfg in configs(ctrl, quick):
                 rows.append([f"{CTRL_LABEL[ctrl]} {cfg.label}", _cell(res, cfg, name, ctrl, "truth"),
                              _cell(res, cfg, name, ctrl, "estimate")])
         lines += [markdown(["configuration", "truth: settling (s)", "estimate: settling (s)"], rows), ""]
