@@ -83,3 +83,16 @@ def test_truth_mode_gives_no_lateral_speed_and_the_oracle_does():
     dr = DrivableReference(RobotModel(Params(sideslip_learning="on")))
     out = dr(ref, _est(vy=float("nan")))
     assert math.isfinite(out.psi_rad) and dr._s0_bias == 0.0
+
+
+def test_every_reading_of_the_paper_is_a_declared_choice_with_a_valid_alternative():
+    from sitl.report_choices import READINGS
+
+    named = {k for r in READINGS for k, _ in r.alternative}
+    for name in ("dp_min_steering", "dp_min_tipping", "fuzzy_rules", "fuzzy_ey_range_m",
+                 "fuzzy_epsi_range_deg", "yaw_rate_max_rps", "v_max_mps", "seal_ratio", "n_support"):
+        assert name in named, name
+    d = Params()
+    for r in READINGS:
+        alt = d.replace(**dict(r.alternative))  # each alternative is a valid configuration
+        assert alt != d, r.what
