@@ -31,7 +31,7 @@ OBJECTIVE = ("sum over " + ", ".join(f"{k} ({v:g} s)" for k, v in LIMITS.items()
                "does not settle; estimator=truth")
 
 
-def evaluate(controller: str, cfg: dict[str, Any]) -> tuple[float, dict[str, Any]]:
+def evaluate(controller: str, cfg: dict[str, Any], estimator: str = "truth") -> tuple[float, dict[str, Any]]:
     """The objective of one configuration, and each scenario's (settling, RMS, completed)."""
     from sitl import scenario
     from sitl.runner import run
@@ -39,7 +39,7 @@ def evaluate(controller: str, cfg: dict[str, Any]) -> tuple[float, dict[str, Any
     out, score = {}, 0.0
     for name, lim in LIMITS.items():
         s = scenario.load(name)
-        p = s.make_params().replace(controller=controller, estimator="truth", **cfg)
+        p = s.make_params().replace(controller=controller, estimator=estimator, **cfg)
         m = run(s, p, keep_series=False).metrics
         st, rms, ok = m["settling_time_s"], m["lateral_rms_m"], m["completed"]
         out[name] = (st, rms, ok)
@@ -63,18 +63,18 @@ def sample_pid(rng: random.Random) -> dict[str, Any]:
 
 
 def _job(args):
-    controller, cfg = args
-    score, out = evaluate(controller, cfg)
+    controller, cfg, estimator = args
+    score, out = evaluate(controller, cfg, estimator)
     return score, cfg, out
 
 
 def search(controller: str, rules: str | None, samples: int, seed: int, workers: int = 2,
-           progress: bool = True) -> list[tuple[float, dict, dict]]:
+           progress: bool = True, estimator: str = "truth") -> list[tuple[float, dict, dict]]:
     """All sampled configurations, best first: (score, configuration, per-scenario results)."""
     rng = random.Random(seed)
     cfgs = [sample_flct(rng, rules or "prose") if controller == "flct" else sample_pid(rng)
             for _ in range(samples)]
-    jobs = [(controller, c) for c in cfgs]
+    jobs = [(controller, c, estimator) for c in cfgs]
     with ProcessPoolExecutor(max(1, workers)) as pool:
         it = pool.map(_job, jobs)
         if progress:
@@ -122,12 +122,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--samples", type=int, default=60, help="configurations drawn (default 60)")
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    ap.add_argument("--estimator", choices=("truth", "ekf"), default="truth",
+                    help="what the controllers see during the search (default truth: the report's "
+                         "stored gains; ekf tunes on the default sensors)")
     ap.add_argument("--write", action="store_true", help=f"store the best FLCT gains in {TUNED_FILE.name}")
     a = ap.parse_args(argv)
-    res = search(a.controller, a.rules if a.controller == "flct" else None, a.samples, a.seed, a.workers)
+    res = search(a.controller, a.rules if a.controller == "flct" else None, a.samples, a.seed, a.workers,
+                 estimator=a.estimator)
     for score, cfg, out in res[:5]:
         print(f"{score:.3f}", json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in cfg.items()}), out)
-    if a.write and a.controller == "flct":
+    if a.write and a.controller == "flct" and a.estimator == "truth":
         write_tuned(a.rules, res[0], a.samples, a.seed)
         print(f"wrote {TUNED_FILE}")
     return 0
