@@ -18,7 +18,6 @@ from __future__ import annotations
 import math
 import random
 import tomllib
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -69,18 +68,17 @@ def _job(args):
 
 
 def search(controller: str, rules: str | None, samples: int, seed: int, workers: int = 2,
-           progress: bool = True, estimator: str = "truth") -> list[tuple[float, dict, dict]]:
+           progress: bool = True, estimator: str = "truth",
+           scheduler: str | None = None) -> list[tuple[float, dict, dict]]:
     """All sampled configurations, best first: (score, configuration, per-scenario results)."""
     rng = random.Random(seed)
     cfgs = [sample_flct(rng, rules or "prose") if controller == "flct" else sample_pid(rng)
             for _ in range(samples)]
     jobs = [(controller, c, estimator) for c in cfgs]
-    with ProcessPoolExecutor(max(1, workers)) as pool:
-        it = pool.map(_job, jobs)
-        if progress:
-            from tqdm import tqdm
-            it = tqdm(it, total=len(jobs), desc=f"tune {controller} {rules or ''}".strip())
-        res = list(it)
+    # on the campaign engine (Dask: a local cluster, or the one at ``scheduler``)
+    from sitl.campaign_exec import dask_map
+    res = dask_map(_job, jobs, scheduler=scheduler, workers=max(1, workers), progress=progress,
+                   desc=f"tune {controller} {rules or ''}".strip())
     return sorted(res, key=lambda r: r[0])
 
 
@@ -121,14 +119,15 @@ def main(argv: list[str] | None = None) -> int:
                     help="FLCT: the rule base whose gains are searched (default prose)")
     ap.add_argument("--samples", type=int, default=60, help="configurations drawn (default 60)")
     ap.add_argument("--seed", type=int, default=7)
-    ap.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    ap.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    ap.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (`sitl campaign --help`)")
     ap.add_argument("--estimator", choices=("truth", "ekf"), default="truth",
                     help="what the controllers see during the search (default truth: the report's "
                          "stored gains; ekf tunes on the default sensors)")
     ap.add_argument("--write", action="store_true", help=f"store the best FLCT gains in {TUNED_FILE.name}")
     a = ap.parse_args(argv)
     res = search(a.controller, a.rules if a.controller == "flct" else None, a.samples, a.seed, a.workers,
-                 estimator=a.estimator)
+                 estimator=a.estimator, scheduler=a.scheduler)
     for score, cfg, out in res[:5]:
         print(f"{score:.3f}", json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in cfg.items()}), out)
     if a.write and a.controller == "flct" and a.estimator == "truth":
