@@ -15,6 +15,15 @@ The same tables feed TOML overrides, ``--set name=value`` on the command line, t
 parameter protocol and the metadata of every log. A wrong name or a value outside its
 range is refused with a message that names it.
 
+Who may set a parameter is declared on its row too: ``config_only`` (the reason, non-empty)
+marks what describes the robot and its safety (mass, geometry, fan and motor limits, the
+floor of the safety factor, failsafe actions, identity, control rate): those are set only
+from the robot's own configuration (the parameter file, ``--set`` at start) and are
+read-only over MAVLink (companion/mavlink/params_protocol.py). A row that does not say
+takes its group's rule (``CONFIG_GROUPS``: the robot's body, its wall, fan and motors);
+every other parameter a ground station may tune, within its range and the suction check
+of companion/mavlink/param_safety.py.
+
 Sources: "T2" is Table 2 of Zhang et al., Sensors 2024, 24(1), 144; "paper" is its text;
 "chosen" means the paper gives no value and the default is ours, with the reason in the
 description.
@@ -40,6 +49,13 @@ class ParamSpec:
     group: str
     doc: str
     choices: tuple[str, ...] = ()  # for choice parameters (default is a str)
+    #: why a ground station may not set it ('' = tunable over MAVLink): robot configuration
+    config_only: str = ""
+
+    @property
+    def tunable(self) -> bool:
+        """A ground station may set it (over MAVLink), within its range and the safety check."""
+        return not self.config_only
 
     @property
     def kind(self) -> type:
@@ -85,9 +101,27 @@ class ParamSpec:
         return value
 
 
-def param(name, default, unit, lo, hi, group, doc, choices=()) -> ParamSpec:
-    """One row of a package's parameter table."""
-    return ParamSpec(name, default, unit, lo, hi, group, doc, tuple(choices))
+#: groups whose parameters describe the robot and its wall: robot configuration, read-only over
+#: MAVLink unless a row says otherwise (the reason is what the ground station is told)
+CONFIG_GROUPS = {
+    "robot": "describes the robot's body (mass, geometry): dp_min and the suction set-point "
+             "are computed from it",
+    "wall": "describes the wall (inclination, friction): dp_min is computed from it",
+    "fan": "the fan's physical limits and model: the suction failsafe and the suction check use them",
+    "motor": "the sprocket motors' physical limits",
+    "pressure": "the pressure loop's tuning, what holds the robot on the wall: a feed-forward "
+                "weight of 0 or the largest P gain let the chamber fall 0.9-1.6 kPa below dp_min "
+                "(tests/test_param_safety.py)",
+}
+
+
+def param(name, default, unit, lo, hi, group, doc, choices=(), *, config_only: str | None = None) -> ParamSpec:
+    """One row of a package's parameter table. ``config_only``: why the parameter is robot
+    configuration, read-only over MAVLink ('' = tunable; None = its group's rule,
+    ``CONFIG_GROUPS``)."""
+    if config_only is None:
+        config_only = CONFIG_GROUPS.get(group, "")
+    return ParamSpec(name, default, unit, lo, hi, group, doc, tuple(choices), config_only)
 
 
 
@@ -264,8 +298,13 @@ def describe_table() -> str:
     rows = ["# Parameters", "",
             "Generated from the packages' parameter tables (common/params.py merges them) by `sitl params > docs/parameters.md`; do not edit.",
             "T2 is Table 2 of Zhang et al., Sensors 2024; 'chosen' defaults are ours, with the reason.",
-            "", "| name | group | default | unit | range | description |", "|---|---|---|---|---|---|"]
+            "Over MAVLink: 'tune' = a ground station may set it (within its range and the suction "
+            "check, docs/mavlink.md); 'config' = robot configuration, set only in the parameter "
+            "file or with --set at start, read-only over MAVLink (the reason follows).",
+            "", "| name | group | default | unit | range | MAVLink | description |",
+            "|---|---|---|---|---|---|---|"]
     for s in specs():
         rng = "/".join(s.choices) if s.choices else f"[{s.lo}, {s.hi}]"
-        rows.append(f"| `{s.name}` | {s.group} | {s.default} | {s.unit} | {rng} | {s.doc} |")
+        link = "tune" if s.tunable else f"config: {s.config_only}"
+        rows.append(f"| `{s.name}` | {s.group} | {s.default} | {s.unit} | {rng} | {link} | {s.doc} |")
     return "\n".join(rows)

@@ -187,10 +187,9 @@ class Companion:
             return None
         if self.armed:
             return None
-        if not force:
-            why = self._arm_checks()
-            if why:
-                return f"arming refused: {why}"
+        why = self._arm_checks(force)
+        if why:
+            return f"arming refused: {why}"
         self.armed = True
         self._changed("armed")
         if self._mode.drives:
@@ -201,16 +200,10 @@ class Companion:
                 self.vehicle.heartbeat()
         return None
 
-    def _arm_checks(self) -> str | None:
-        s = self.sample
-        if s.estimate.health == Health.FAILED:
-            return "estimator unhealthy"
-        dp_min = self.core.model.dp_min(s.estimate.psi_rad)
-        if s.dp_pa < dp_min:
-            return f"suction {s.dp_pa:.0f} Pa below dp_min {dp_min:.0f} Pa"
-        if self.vehicle.mission.uploading:
-            return "mission upload in progress"
-        return None
+    def _arm_checks(self, force: bool = False) -> str | None:
+        """ArduPilot-like pre-arm checks (companion/failsafe.py prearm_refusal): force-arm
+        overrides all but suction."""
+        return self.failsafes.arming_refusal(force)
 
     def set_mode(self, ident: mode_ids.Mode) -> str | None:
         mode = modes.BY_IDENT[ident]

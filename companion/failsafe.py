@@ -6,7 +6,15 @@ Actions
 - 'stop': mode HOLD and full suction (fan at fan_max_rpm) until the condition clears.
 - 'none': reported only.
 Every trigger and clearing raises a STATUSTEXT and is logged. The mission-done event is not
-a fault and is handled by the mission executor (action: HOLD).
+a fault and is handled by the mission executor (action: HOLD). The ground-station failsafe
+watches the heartbeat of the station in control (companion/mavlink/gcs_control.py), not
+anyone's. The actions and persistences are robot configuration, read-only over MAVLink.
+
+Arming checks (``prearm_refusal``, as ArduPilot's pre-arm checks): arming is refused, with
+the reason, while the chamber is below dp_min, the estimator is not healthy (FAILED;
+DEGRADED, predicting on a late sensor, still arms), there is no commanding ground station
+(over MAVLink: the station asking was not heard; the no-link LocalLink has no such check)
+or a mission upload is in progress. Force-arm (param2 = 21196) overrides all but suction.
 """
 
 from __future__ import annotations
@@ -52,8 +60,10 @@ class Failsafe:
 
 
 class Failsafes:
-    def __init__(self, items: list[Failsafe], on_event: Callable[[Failsafe, str], None]) -> None:
+    def __init__(self, items: list[Failsafe], on_event: Callable[[Failsafe, str], None],
+                 vehicle: "Companion | None" = None) -> None:
         self.items = items
+        self.vehicle = vehicle
         self.on_event = on_event
         self._n_active = 0  # kept by update(): full_suction() is asked every control period
         self.fired: set[str] = set()  # the names of those that triggered, ever
@@ -84,11 +94,35 @@ class Failsafes:
     def full_suction(self) -> bool:
         return self._n_active > 0 and any(f.active and f.action() == "stop" for f in self.items)
 
+    def arming_refusal(self, force: bool = False) -> str | None:
+        """Why the vehicle may not arm now (``prearm_refusal``), or None."""
+        return prearm_refusal(self.vehicle, force)
+
+
+def prearm_refusal(v: Companion, force: bool = False) -> str | None:
+    """The pre-arm checks, in order; force-arm skips all but the first (module docstring)."""
+    s = v.sample
+    dp_min = v.core.model.dp_min(s.estimate.psi_rad)
+    if not s.dp_pa >= dp_min:  # NaN refuses too
+        return f"suction {s.dp_pa:.0f} Pa below dp_min {dp_min:.0f} Pa (force cannot override)"
+    if force:
+        return None
+    if s.estimate.health == Health.FAILED:  # DEGRADED is usable: it predicts on a late sensor
+        return f"estimator not healthy ({s.estimate.health.name})"
+    link_check = getattr(v.vehicle, "arm_refusal", None)  # the MAVLink endpoint's; LocalLink has none
+    why = link_check() if link_check is not None else None
+    if why:
+        return why
+    if v.vehicle.mission.uploading:
+        return "mission upload in progress"
+    return None
+
 
 # --- the failsafes of this robot, declared -------------------------------------------------
 def _gcs_lost(v: Companion) -> bool:
-    """Armed, a ground station was heard once, and its heartbeat is older than the timeout
-    (wall clock: the link's time, not the hardware's)."""
+    """Armed, the ground station in control was heard, and its heartbeat is older than the
+    timeout (wall clock: the link's time, not the hardware's). Another station's heartbeat
+    does not count (the endpoint's ``gcs_last_heartbeat``: companion/mavlink/gcs_control.py)."""
     last = v.vehicle.gcs_last_heartbeat
     return v.armed and last is not None and v.wall_clock() - last > v.params.fs_gcs_timeout_s
 
@@ -124,4 +158,4 @@ FAILSAFES: tuple[FailsafeSpec, ...] = (
 
 def build_failsafes(v: Companion, on_event: Callable[[Failsafe, str], None],
                     table: tuple[FailsafeSpec, ...] = FAILSAFES) -> Failsafes:
-    return Failsafes([spec.build(v) for spec in table], on_event)
+    return Failsafes([spec.build(v) for spec in table], on_event, v)

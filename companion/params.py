@@ -9,6 +9,13 @@ from common.params import (Params, ParamSpec, describe_table, param, read_toml, 
                            specs)
 
 
+# Why a ground station may not set these (common/params.py, ``config_only``): they describe
+# the robot and its safety, and are set only in its own configuration.
+_DP_MIN = "the reading of dp_min, the suction floor every set-point is built on"
+_FS = "a failsafe's action or persistence: what keeps the robot on the wall when something fails"
+_RESTART = "takes effect only at restart"
+
+
 def _check(p: Params) -> None:
     for lo, hi in (("Ky_min", "Ky_max"), ("Kpsi_min", "Kpsi_max"), ("Kp_min", "Kp_max")):
         if getattr(p, lo) > getattr(p, hi):
@@ -17,13 +24,20 @@ def _check(p: Params) -> None:
 
 COMPANION_SPECS = register((
     # --- safety analysis (section 2.3, 3.1) ------------------------------------------
-    param("Ks", 2.0, "-", 1.0, 10.0, "safety", "Pressure safety factor: set-point = Ks dp_min. T2."),
+    param("Ks", 2.0, "-", 1.0, 10.0, "safety",
+       "Pressure safety factor: set-point = Ks dp_min. T2. Over MAVLink only at or above Ks_min, "
+       "and only where Ks dp_min stays within what the fan can produce on every heading."),
+    param("Ks_min", 1.5, "-", 1.0, 10.0, "safety",
+       "Floor of Ks for a ground station. Chosen: the model's errors the margin must cover, a "
+       "20% lower mu and the 15% leakage variation (leak_amp), multiply to 1.38.",
+       config_only="the floor of the safety factor"),
     param("a_max_g", 0.24, "g", 0.0, 2.0, "safety",
-       "Longitudinal acceleration the safe pressure must support, in g. Paper 2.3."),
+       "Longitudinal acceleration the safe pressure must support, in g. Paper 2.3.",
+       config_only=_DP_MIN),
     param("dp_min_form", "summed", "-", None, None, "safety",
        "Traction condition of dp_min: 'summed' is the paper's summed-traction form; 'per_track' "
        "requires the lighter track alone to carry its share (docs/model.md section 5).",
-       ("summed", "per_track")),
+       ("summed", "per_track"), config_only=_DP_MIN),
     param("pressure_setpoint", "paper", "-", None, None, "safety",
        "'paper': Ks dp_min(psi, gamma) with worst-case acceleration at every instant. "
        "'traction': Ks times the pressure that covers the traction the trajectory controller "
@@ -42,11 +56,11 @@ COMPANION_SPECS = register((
        "before it (eq. 33, F1' + F2' = G cos(gamma) cos(psi) + m a_y). 'printed': eq. 34-35 as "
        "printed, G cos(gamma) |sin psi| / ((mu + mu_delta/k_s) Ap), which vanishes heading "
        "sideways where the lateral load is largest. Ours: 'balance' (docs/reproduction.md, "
-       "readings of the paper).", ("balance", "printed")),
+       "readings of the paper).", ("balance", "printed"), config_only=_DP_MIN),
     param("dp_min_tipping", "derived", "-", None, None, "safety",
        "Reading of dp_min's lengthwise tipping term. 'derived': 6(n-1)/((n+1) l), from the "
        "support-wheel load of eq. 31 times 2n; 'printed': 2(n-1)/((n+1) l) as eq. 32 and 35 "
-       "print it. Ours: 'derived'.", ("derived", "printed")),
+       "print it. Ours: 'derived'.", ("derived", "printed"), config_only=_DP_MIN),
     param("traction_margin", 1.25, "-", 1.0, 10.0, "safety",
        "With pressure_setpoint='traction': factor on the pressure the traction asked now needs "
        "(the paper's Ks = 2 stays on the static conditions). Chosen: covers the one-tick lag "
@@ -58,7 +72,7 @@ COMPANION_SPECS = register((
     param("controller", "flct", "-", None, None, "control", "Trajectory controller.", ("flct", "pid")),
     param("ctrl_rate_hz", 100.0, "Hz", 10.0, 1000.0, "control",
        "Rate of the trajectory and pressure controllers. Chosen: 100 Hz, well above the "
-       "sprocket loop bandwidth."),
+       "sprocket loop bandwidth.", config_only=f"the control loop's rate: {_RESTART}"),
     param("Kx", 0.56, "1/s", 0.0, 50.0, "control", "Longitudinal error gain (constant, paper 3.2). Chosen."),
     param("Ky_min", 174.0, "1/m^2", 0.0, 10000.0, "control", "Lower end of the lateral error gain. Chosen by tuning."),
     param("Ky_max", 811.0, "1/m^2", 0.0, 10000.0, "control", "Upper end of the lateral error gain. Chosen by tuning."),
@@ -138,13 +152,27 @@ COMPANION_SPECS = register((
        "the lateral speed, which no sensor aboard measures, unknown); 'oracle' the plant's "
        "whole state, the lateral speed included (for comparison only).", ("truth", "ekf", "oracle")),
     # --- MAVLink vehicle endpoint (companion/mavlink/) ----------------------------------
-    param("mav_sysid", 1, "-", 1, 255, "mavlink", "MAVLink system id of the vehicle (component id is always 1)."),
+    param("mav_sysid", 1, "-", 1, 255, "mavlink", "MAVLink system id of the vehicle (component id is always 1).",
+          config_only=f"the vehicle's identity: {_RESTART}"),
     param("mav_autopilot", "ardupilot", "-", None, None, "mavlink",
        "Autopilot identity in HEARTBEAT: 'ardupilot' (MAV_AUTOPILOT_ARDUPILOTMEGA, Rover mode "
        "numbers, C-cast integer parameters, mission item 0 is home) or 'px4' (PX4 main/sub "
        "modes, byte-wise integer parameters, no home item). Both encodings are accepted in "
        "DO_SET_MODE/SET_MODE either way. Chosen 'ardupilot': MAVSDK, MAVProxy and QGC each "
-       "start a mission with it (docs/mavlink.md).", ("ardupilot", "px4")),
+       "start a mission with it (docs/mavlink.md).", ("ardupilot", "px4"),
+       config_only=f"the vehicle's identity: {_RESTART}"),
+    param("mav_signing", "key", "-", None, None, "mavlink",
+       "MAVLink 2 message signing (companion/mavlink/signing.py). 'key': as ArduPilot, required "
+       "once a key is provisioned (SETUP_SIGNING or the key file), open while there is none; "
+       "'required': also with no key, when nothing but SETUP_SIGNING is accepted.",
+       ("key", "required"), config_only="who may talk to the robot"),
+    param("mav_gcs_sysid", 0, "-", 0, 255, "mavlink",
+       "Ground stations allowed to arm and command: system ids mav_gcs_sysid..mav_gcs_sysid_hi "
+       "(ArduPilot's MAV_GCS_SYSID, MAV_GCS_SYSID_HI). 0: any may arm, and the one that armed "
+       "commands until disarmed.", config_only="who may command the robot"),
+    param("mav_gcs_sysid_hi", 0, "-", 0, 255, "mavlink",
+       "Upper end of the allowed ground-station system ids (below mav_gcs_sysid: that one alone).",
+       config_only="who may command the robot"),
     param("tel_attitude_hz", 10.0, "Hz", 0.0, 100.0, "mavlink", "ATTITUDE rate; 0 = off."),
     param("tel_position_hz", 5.0, "Hz", 0.0, 100.0, "mavlink",
        "LOCAL_POSITION_NED and GLOBAL_POSITION_INT rate; 0 = off."),
@@ -166,13 +194,16 @@ COMPANION_SPECS = register((
        "Ground-station heartbeat lost for this long while armed (after one was heard): GCS failsafe."),
     param("fs_gcs_action", "hold", "-", None, None, "failsafe",
        "Action of the GCS failsafe: 'hold' (tracks stopped, suction at its set-point), "
-       "'stop' (tracks stopped, full suction), 'none' (report only).", ("hold", "stop", "none")),
+       "'stop' (tracks stopped, full suction), 'none' (report only).", ("hold", "stop", "none"),
+       config_only=_FS),
     param("fs_persist_s", 1.5, "s", 0.0, 60.0, "failsafe",
-       "A failsafe condition must persist this long before it acts (ArduPilot Rover: 1.5 s)."),
+       "A failsafe condition must persist this long before it acts (ArduPilot Rover: 1.5 s).",
+       config_only=_FS),
     param("fs_ekf_action", "stop", "-", None, None, "failsafe",
-       "Action when the estimator reports FAILED health.", ("hold", "stop", "none")),
+       "Action when the estimator reports FAILED health.", ("hold", "stop", "none"), config_only=_FS),
     param("fs_dp_action", "stop", "-", None, None, "failsafe",
-       "Action when the chamber dp stays below dp_min.", ("hold", "stop", "none")),
+       "Action when the chamber dp stays below dp_min.", ("hold", "stop", "none"), config_only=_FS),
     param("fs_dp_persist_s", 0.2, "s", 0.0, 60.0, "failsafe",
-       "Persistence of the suction failsafe (shorter: a robot below dp_min may slide)."),
+       "Persistence of the suction failsafe (shorter: a robot below dp_min may slide).",
+       config_only=_FS),
 ), _check)

@@ -35,6 +35,11 @@ def sdk():
         m.add_any_connection(f"udpin://0.0.0.0:{port}")
         system = m.first_autopilot(5.0)
         assert system is not None, "MAVSDK found no autopilot"
+        # Arming needs the station's own HEARTBEAT (a commanding ground station, pre-arm check):
+        # MAVSDK sends its first within a second of finding the vehicle.
+        end = time.monotonic() + 3.0
+        while not app.vehicle.control.heard and time.monotonic() < end:
+            time.sleep(0.05)
         yield app, system, WallMap.from_params(p)
         m.destroy()
 

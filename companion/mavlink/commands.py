@@ -4,6 +4,9 @@ exactly one COMMAND_ACK, with a result that says what happened.
 Unknown commands are answered MAV_RESULT_UNSUPPORTED at once. Params are read through
 ``_num``: MAVSDK sends NaN in unused params, so no param is int()-ed unchecked. A refusal
 (DENIED / TEMPORARILY_REJECTED / FAILED) is accompanied by a STATUSTEXT with the reason.
+While armed, only the ground station in control may command (companion/mavlink/gcs_control.py:
+the others get DENIED); the reads (REQUEST_MESSAGE, capabilities, home, GET_MESSAGE_INTERVAL)
+are open to all. The station that arms becomes the one in control.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import math
 from pymavlink.dialects.v20 import common as ml
 
 from companion.mavlink import modes
+from companion.mavlink.gcs_control import READ_COMMANDS
 
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = (
     ml.MAV_RESULT_ACCEPTED, ml.MAV_RESULT_TEMPORARILY_REJECTED, ml.MAV_RESULT_DENIED,
@@ -78,11 +82,17 @@ class Commands:
         self._after = []
         fn = self.table.get(cmd)
         result, why = UNSUPPORTED, None
-        if fn is not None:
+        denied = None if cmd in READ_COMMANDS or fn is None else self.v._denied(m, f"command {cmd}")
+        if denied is not None:
+            result, why = DENIED, denied
+        elif fn is not None:
+            self.v.requester = m.get_srcSystem()
             try:
                 result, why = fn(p)
             except Exception as e:  # a handler bug must still be answered, and never crash us
                 result, why = FAILED, f"internal error: {type(e).__name__}: {e}"
+            finally:
+                self.v.requester = None
         self.v.send(self.v.mav.command_ack_encode(cmd, result, 0, 0, m.get_srcSystem(), m.get_srcComponent()))
         if why:
             self.v.statustext(4 if result else 6, why)
@@ -100,7 +110,13 @@ class Commands:
         if want not in (0.0, 1.0):
             return DENIED, f"arm/disarm: param1 {p[0]} must be 0 or 1"
         force = _num(p[1]) == ARM_FORCE_MAGIC
-        return self._refused(self.v.core.arm(want == 1.0, force))
+        why = self.v.core.arm(want == 1.0, force)
+        if why is None:
+            if self.v.core.armed:
+                self.v.control.armed_by(self.v.requester)
+            else:
+                self.v.control.disarmed()
+        return self._refused(why)
 
     def set_mode(self, p):
         mode = modes.decode(p[1], p[2], p[0])

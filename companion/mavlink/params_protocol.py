@@ -8,8 +8,12 @@
   Integers are encoded byte-wise (the int's bytes in the float field) with the PX4 identity
   and C-cast (float(value)) with the ArduPilot identity, as those clients expect;
   AUTOPILOT_VERSION announces which.
-- PARAM_SET is checked against the range and cross-constraints of the table; a refused set
-  is answered with PARAM_VALUE carrying the old value and a STATUSTEXT with the reason.
+- PARAM_SET is checked against the range and cross-constraints of the table, refused for
+  robot configuration (read-only over MAVLink, ``ParamSpec.config_only``) and for a value
+  that would leave the robot short of suction (companion/mavlink/param_safety.py), and
+  refused for a station not in control while armed (companion/mavlink/gcs_control.py). A
+  refused set is answered with PARAM_VALUE carrying the stored value and a STATUSTEXT with
+  the reason; nothing is stored.
 - Persistence: values that differ from the start-up configuration are written (atomically)
   to a JSON file and applied again at the next start.
 """
@@ -26,6 +30,7 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import common as ml
 
+from companion.mavlink.param_safety import config_refusal, suction_refusal
 from companion.params import Params, ParamSpec, specs
 
 HIDDEN_GROUPS = {"sensors", "sim"}
@@ -44,10 +49,15 @@ EXPOSED: tuple[ParamSpec, ...] = tuple(s for s in specs() if s.group not in HIDD
 _ID_TO_SPEC = {param_id_of(s.name): s for s in EXPOSED}
 assert len(_ID_TO_SPEC) == len(EXPOSED), "parameter id collision"
 _INDEX = {s.name: k for k, s in enumerate(EXPOSED)}
+# MAVProxy upper-cases the names it sets (ArduPilot's are upper case): an id is also found
+# by its upper case where that is unique
+_UPPER: dict[str, ParamSpec | None] = {}
+for _s in EXPOSED:
+    _UPPER[param_id_of(_s.name).upper()] = None if param_id_of(_s.name).upper() in _UPPER else _s
 
 
 def name_of(param_id: str) -> str | None:
-    s = _ID_TO_SPEC.get(param_id)
+    s = _ID_TO_SPEC.get(param_id) or _UPPER.get(param_id.upper())
     return s.name if s else None
 
 
@@ -163,31 +173,48 @@ class ParamProtocol:
             else:
                 self.send(self._value_msg(k))
         elif t == "PARAM_SET":
-            pid = _pid(m.param_id)
-            name = name_of(pid)
-            if name is None:
-                self.statustext(4, f"param set refused: no parameter {pid!r}")
-                return True
-            k = _INDEX[name]
-            spec = EXPOSED[k]
-            why = None
+            self._set(m)
+        else:
+            return False
+        return True
+
+    def refuse(self, m, why: str | None) -> None:
+        """Answer a PARAM_SET refused before it was read (the sender is not in control):
+        the stored value, and the reason when given."""
+        k = _INDEX.get(name_of(_pid(m.param_id)) or "")
+        if k is not None:
+            self.send(self._value_msg(k))
+        if why:
+            self.statustext(4, why)
+
+    def _set(self, m) -> None:
+        pid = _pid(m.param_id)
+        name = name_of(pid)
+        if name is None:
+            self.statustext(4, f"param set refused: no parameter {pid!r}")
+            return
+        k = _INDEX[name]
+        spec = EXPOSED[k]
+        why, new = config_refusal(spec, pid), None
+        if why is None:
             try:
                 value = decode(spec, float(m.param_value), self.bytewise)
                 if spec.choices and isinstance(value, float):
                     raise ValueError(f"parameter {name!r}: {value!r} is not a choice index")
                 if isinstance(value, float) and math.isfinite(value):
                     value = float(f"{value:.7g}")  # what the float32 on the wire meant
-                new = self.store.set(name, value)
+                old = self.store.params
+                candidate = old.replace(**{name: value})
+                why = suction_refusal(old, candidate, pid)
+                if why is None:
+                    new = self.store.set(name, value)
             except (ValueError, TypeError, OverflowError) as e:
                 why = f"param set refused: {e}"
-            self.send(self._value_msg(k))
-            if why:
-                self.statustext(4, why)
-            else:
-                self.on_change(new)
+        self.send(self._value_msg(k))
+        if why:
+            self.statustext(4, why)
         else:
-            return False
-        return True
+            self.on_change(new)
 
     def poll(self) -> None:
         for _ in range(min(self.per_poll, len(self._queue))):

@@ -8,6 +8,10 @@ after every arm or mode change. AUTOPILOT_VERSION announces MAVLINK2, MISSION_IN
 COMMAND_INT and the parameter encoding in use: nothing else (no FTP, fence, rally, float
 missions, offboard).
 
+Who may talk to it: MAVLink 2 signing (companion/mavlink/signing.py, parameter mav_signing)
+decides which messages are dispatched at all; one commanding ground station
+(companion/mavlink/gcs_control.py) decides whose writes are accepted while armed.
+
 The endpoint never blocks: ``poll(now)`` reads what has arrived and sends what is due.
 Everything from the link is untrusted: a message that fails to parse is dropped by
 pymavlink (counted in ``stats['bad']``), and an exception in a handler is caught,
@@ -28,8 +32,10 @@ from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 from companion.logchannels import severity_level  # noqa: E402
 from companion.mavlink import modes  # noqa: E402
 from companion.mavlink.commands import Commands  # noqa: E402
+from companion.mavlink.gcs_control import MISSION_WRITES, GcsControl  # noqa: E402
 from companion.mavlink.mission_protocol import MissionProtocol  # noqa: E402
 from companion.mavlink.params_protocol import ParamProtocol, ParamStore  # noqa: E402
+from companion.mavlink.signing import Signing, key_path_for  # noqa: E402
 from companion.mavlink.telemetry import Telemetry, VehicleSnapshot  # noqa: E402
 from companion.params import Params  # noqa: E402
 from mission.items import MissionItem, WallMap  # noqa: E402
@@ -80,8 +86,13 @@ class MavlinkVehicle:
         self.mav = self.conn.mav
         self.mav.robust_parsing = True
         self.wall = WallMap.from_params(p)
-        self.stats = {"rx": 0, "bad": 0, "handler_errors": 0, "ignored": 0, "tx": 0}
-        self.gcs_last_heartbeat: float | None = None
+        self.stats = {"rx": 0, "bad": 0, "handler_errors": 0, "ignored": 0, "tx": 0, "unsigned": 0,
+                      "denied": 0}
+        self.signing = Signing(self.conn, key_path_for(store.path), lambda: self.store.params.mav_signing,
+                               warn=lambda text: log("warning", text))
+        self.control = GcsControl(lambda: self.store.params, lambda: core.armed, clock)
+        self.requester: int | None = None  # system id of the command being handled (pre-arm)
+        self._any_gcs = False  # a ground station's HEARTBEAT was heard (once)
         self._next_hb = 0.0
         self._statustext_id = 0
         self.params_proto = ParamProtocol(self.mav, store, bytewise=self.bytewise, send=self.send,
@@ -93,6 +104,29 @@ class MavlinkVehicle:
             on_set_current=core.set_current)
         self.commands = Commands(self)
         self.telemetry = Telemetry(self)
+
+    # --- who is in control -----------------------------------------------------------------
+    @property
+    def gcs_last_heartbeat(self) -> float | None:
+        """Wall time of the last HEARTBEAT of the ground station in control (the failsafe's)."""
+        return self.control.last_heartbeat
+
+    @gcs_last_heartbeat.setter
+    def gcs_last_heartbeat(self, t: float) -> None:
+        """As if the station in control (or, with none, some station) had just been heard."""
+        self.control.heartbeat(self.control.owner if self.control.owner is not None else 0, t)
+
+    def arm_refusal(self) -> str | None:
+        """Pre-arm check of the link (companion/failsafe.py): a commanding ground station."""
+        return self.control.arm_refusal(self.requester, self.params.fs_gcs_timeout_s)
+
+    def _denied(self, m, what: str) -> str | None:
+        """None if the sender may write now; else the reason ('' when it was told lately)."""
+        why = self.control.refusal(m.get_srcSystem(), what)
+        if why is None:
+            return None
+        self.stats["denied"] += 1
+        return why if self.control.say(m.get_srcSystem()) else ""
 
     # --- identity -------------------------------------------------------------------------
     @property
@@ -210,6 +244,8 @@ class MavlinkVehicle:
                 except Exception as e:
                     self.stats["handler_errors"] += 1
                     self.statustext(3, f"internal error on {m.get_type()}: {type(e).__name__}: {e}")
+        self.stats["unsigned"] = self.signing.rejected
+        self.signing.poll()
         self.params_proto.poll()
         self.mission.poll()
         if now >= self._next_hb:
@@ -228,11 +264,13 @@ class MavlinkVehicle:
             return
         if m.get_srcSystem() == self.sysid and m.get_srcComponent() == COMPID:
             return  # our own echo
+        if not self.signing.admit(m):
+            return  # signing required and no key yet: only SETUP_SIGNING
         if t == "HEARTBEAT":
             if m.type == MAV_TYPE_GCS:
-                first = self.gcs_last_heartbeat is None
-                self.gcs_last_heartbeat = now
-                if first:  # a listening vehicle (udpin) answers its first GCS at once
+                self.control.heartbeat(m.get_srcSystem(), now)
+                if not self._any_gcs:  # a listening vehicle (udpin) answers its first GCS at once
+                    self._any_gcs = True
                     self.heartbeat()
             return
         if not self._for_us(m):
@@ -241,9 +279,22 @@ class MavlinkVehicle:
         if t in ("COMMAND_LONG", "COMMAND_INT"):
             self.commands.handle(m)
         elif t == "SET_MODE":
-            mode = modes.decode(m.custom_mode, 0, m.base_mode)
-            why = self.core.set_mode(mode) if mode else f"SET_MODE custom_mode {m.custom_mode} unknown"
+            why = self._denied(m, "SET_MODE")
+            if why is None:
+                mode = modes.decode(m.custom_mode, 0, m.base_mode)
+                why = self.core.set_mode(mode) if mode else f"SET_MODE custom_mode {m.custom_mode} unknown"
             if why:
+                self.statustext(4, why)
+        elif t == "PARAM_SET" and (why := self._denied(m, "param set")) is not None:
+            self.params_proto.refuse(m, why)
+        elif t in MISSION_WRITES and (why := self._denied(m, t)) is not None:
+            self._mission_denied(m, why)
+        elif t == "SETUP_SIGNING":
+            why = self._denied(m, "signing setup")
+            if why is None:
+                ok, why = self.signing.setup(m, self.core.armed)
+                self.statustext(6 if ok else 4, why)
+            elif why:
                 self.statustext(4, why)
         elif t == "FILE_TRANSFER_PROTOCOL":
             self._ftp_nak(m)
@@ -251,6 +302,13 @@ class MavlinkVehicle:
             pass
         else:
             self.stats["ignored"] += 1
+
+    def _mission_denied(self, m, why: str) -> None:
+        if m.get_type() != "MISSION_SET_CURRENT":
+            self.send(self.mav.mission_ack_encode(m.get_srcSystem(), m.get_srcComponent(),
+                                                  mavlink.MAV_MISSION_DENIED, getattr(m, "mission_type", 0)))
+        if why:
+            self.statustext(4, why)
 
     def _ftp_nak(self, m) -> None:
         """MAVFTP is not supported: NAK every request (MAVProxy then falls back at once)."""
@@ -272,6 +330,7 @@ class MavlinkVehicle:
         self.core.params_changed(params)
 
     def close(self) -> None:
+        self.signing.close()
         try:
             self.conn.close()
         except Exception:
