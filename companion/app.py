@@ -75,6 +75,7 @@ class Companion:
         if self.log is not None:  # a full disk stops the log, not the robot: say so
             self.log.on_stop = lambda text: self._say(2, text)
         self.failsafes = build_failsafes(self, self._failsafe_event)
+        self.defer_preparation = False  # the real-time loop builds tables in its idle time (scheduler)
         self.tick_wall: list[float] = []  # wall time of each loop iteration start (bench)
         self._stop = False
         self.refresh_idle()  # telemetry from the first sample, before any tick
@@ -168,7 +169,8 @@ class Companion:
         except MissionError as e:
             self.plan = None
             return f"cannot drive the mission: {e}"
-        self.core.prepare(self.plan.trajectory)  # no table build inside the control loop
+        # no table build inside the control loop (in its idle time: companion/sideslip_tables.py)
+        self.core.prepare(self.plan.trajectory, defer=self.defer_preparation)
         self._say(6, f"{self._mode.ident.name}: driving from item {self.plan.first}, "
                      f"{self.plan.trajectory.duration_s:.1f} s")
         return None
@@ -265,6 +267,9 @@ class Companion:
         self.fixed_plan = None
         self.reported.clear()
         self.plan = None
+        if self.defer_preparation:  # its circles' tables, from now on
+            from companion.sideslip_tables import builder_of, circle_twists
+            builder_of(self.core.drivable).enqueue_twists(circle_twists(items, self.params, self.home_item))
         if self.log is not None:
             self.log.mission(self.hw.now(), items)
 
@@ -285,7 +290,7 @@ class Companion:
         self.core = self._build_core(params)
         self._dt_s = 1.0 / params.ctrl_rate_hz
         if self.plan is not None:
-            self.core.prepare(self.plan.trajectory)
+            self.core.prepare(self.plan.trajectory, defer=self.defer_preparation)
         if self.log is not None:
             self.log.set_rate(params.ctrl_rate_hz, params.log_rate_hz)
         self._log("info", "parameters changed: controllers rebuilt")

@@ -50,11 +50,18 @@ class ControlCore:
         self.suction = SuctionController(p, self.model)
         self.drivable = DrivableReference(self.model, vy_is_measured=vy_is_measured)
 
-    def prepare(self, trajectory) -> None:
+    def prepare(self, trajectory, defer: bool = False) -> None:
         """Before following a new trajectory: reset the controller's integrators and build
-        the drivable reference's tables now, not inside a control period."""
+        the drivable reference's tables now, not inside a control period. ``defer``: only
+        queue them, to be built in the fixed-rate loop's idle time (the real-time loop,
+        companion/scheduler.py; companion/sideslip_tables.py says why); a piece reached
+        before its table is built is driven on a stand-in."""
         self.ctrl.reset()
-        self.drivable.prepare(trajectory)
+        if not defer:
+            self.drivable.prepare(trajectory)
+            return
+        from companion.sideslip_tables import builder_of
+        builder_of(self.drivable).enqueue(trajectory)
 
     def step(self, t_s: float, est: StateEstimate, dp_pa: float, path: Reference | None,
              full_suction: bool = False) -> TickRecord:

@@ -20,7 +20,10 @@ from companion.mavlink.mission_protocol import MissionProtocol  # noqa: E402
 
 
 class Endpoint(Protocol):
-    """What the vehicle asks of its link."""
+    """What the vehicle asks of its link. ``poll`` reads within a bounded budget and never
+    blocks; an endpoint that has one exposes it as ``rx_budget``
+    (companion/mavlink/receive_budget.py), which the scheduler tells when the next period
+    starts and asks whether it is spent."""
     mission: MissionProtocol
     gcs_last_heartbeat: float | None  # wall time of the commanding station's last HEARTBEAT
     home_item: bool  # mission item 0 is home (ArduPilot) and is not driven

@@ -11,10 +11,19 @@ a machine-dependent stretch of simulated time before the mission starts and afte
 So a mission flown faster than real time starts at the same simulated instant whatever the
 ground station's timing, and the same seed gives the same log. At N = 1 (a robot's time)
 time always runs.
+
+Between periods the loop answers the link within its receive budget
+(companion/mavlink/receive_budget.py) and, in the real-time loop (speedup 1), builds the
+drivable reference's tables of a mission just started (companion/sideslip_tables.py) in
+its idle time: at most PREP_SHARE of a period (a longer unit alone in a period), and never
+within PREP_MARGIN_S of the next.
+Faster than real time (speedup > 1, lockstep) they are built at MISSION_START as before:
+simulated time stands still meanwhile, and the same seed gives the same log.
 """
 
 from __future__ import annotations
 
+import time
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the vehicle, companion/app.py
@@ -24,6 +33,17 @@ if TYPE_CHECKING:  # the vehicle, companion/app.py
 KEEPALIVE_S = 0.25
 #: behind schedule by more than this (s), the loop starts afresh instead of catching up
 MAX_LAG_S = 0.1
+#: mission preparation in the idle time: at most this share of a period, and it stops this
+#: long (s) before the next period starts (a unit, one table entry, costs ~0.5 ms). Small on
+#: purpose: on a busy 2-core machine a loop wanting more than its fair share of a CPU is
+#: preempted for tens of ms (measured with a 30% share: tick period p99 20-60 ms while the
+#: CPU the loop itself spent per call did not change; bench/bench_link_flood.py)
+PREP_SHARE, PREP_MARGIN_S = 0.2, 0.002
+#: a unit longer than the share (a crab angle, 4-5 ms) takes a period's idle time alone;
+#: one costing more than this share of a period is left to the tick that needs it
+PREP_MAX_UNIT = 0.7
+#: a poll between periods stops reading this long (s) before the next period starts
+POLL_MARGIN_S = 0.0005
 
 
 class Scheduler:
@@ -31,6 +51,8 @@ class Scheduler:
         self.app = app
         self.record_ticks = record_ticks  # wall time of each period's start in app.tick_wall (bench)
         self._keepalive_at = 0.0
+        # Real time: mission tables are built in the idle time (the module doc says why)
+        app.defer_preparation = app.speedup == 1
 
     def run(self, duration_s: float | None = None) -> None:
         """Periods until app.stop() (or duration_s of wall time), then the safe state."""
@@ -72,10 +94,30 @@ class Scheduler:
 
     def wait_until(self, next_t: float) -> None:
         """Wait for the next period, answering the link as soon as a datagram arrives (a
-        mission upload is one round trip per item)."""
-        app = self.app
+        mission upload is one round trip per item) and, while a mission's tables are
+        queued, building them (perf_counter time: a test's manual clock does not move while
+        we work). Once the link's receive budget is spent, wait for the next period."""
+        app, vehicle = self.app, self.app.vehicle
         delay = next_t - app.wall_clock()
+        period = 1.0 / app.params.ctrl_rate_hz
+        room_end = time.perf_counter() + delay - PREP_MARGIN_S  # a unit that needs more: alone
+        prep_end = min(room_end, time.perf_counter() + PREP_SHARE * period)
         while delay > 0:
-            if app.vehicle.wait_readable(delay):
-                app.vehicle.poll()
+            pending = getattr(app.core.drivable, "pending", None)
+            if pending is not None and pending.busy and pending.work(
+                    prep_end, room_end=room_end, max_unit_s=PREP_MAX_UNIT * period):
+                room_end = None
+                if vehicle.wait_readable(0.0):
+                    self._poll_before(next_t)
+            elif vehicle.wait_readable(delay) and self._poll_before(next_t):
+                time.sleep(max(0.0, next_t - app.wall_clock()))  # do not spin on a readable socket
             delay = next_t - app.wall_clock()
+
+    def _poll_before(self, next_t: float) -> bool:
+        """Answer the link, ending before the next period; True if its receive budget is spent."""
+        app, vehicle = self.app, self.app.vehicle
+        budget = getattr(vehicle, "rx_budget", None)
+        if budget is not None:
+            budget.until(time.perf_counter() + next_t - app.wall_clock() - POLL_MARGIN_S)
+        vehicle.poll()
+        return budget is not None and budget.exhausted

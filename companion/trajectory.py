@@ -66,13 +66,16 @@ class DrivableReference:
         self._last_crab: tuple[float, float] | None = None  # (course, offset) of the last straight
         self._params_key = tuple(model.p.as_dict().items())
         self._s0_bias = 0.0  # learnt error of the model's s0 (m), measured minus model
+        self.pending = None  # a TableBuilder building the tables outside the tick (sideslip_tables.py)
 
     def _table(self, v: float, w: float) -> list[float]:
         if v == self._last_vw[0] and w == self._last_vw[1]:  # the same twist as last tick
             return self._last_tab
-        self._last_vw = (v, w)
-        self._last_tab = self._table_for(v, w)
-        return self._last_tab
+        tab = self._table_for(v, w)
+        if getattr(tab, "not_ready", False):  # a stand-in (companion/sideslip_tables.py): ask again
+            return tab
+        self._last_vw, self._last_tab = (v, w), tab
+        return tab
 
     def _table_for(self, v: float, w: float) -> list[float]:
         key = (round(v, 9), round(w, 9))
@@ -83,7 +86,12 @@ class DrivableReference:
             gkey = (self._params_key, key)
             tab = _TABLES.get(gkey)
             if tab is None:
-                tab = self._build(v, w)
+                # While a TableBuilder (companion/sideslip_tables.py) builds them outside the
+                # tick, take its table if done, else drive on its stand-in (not cached here).
+                pending = self.pending
+                tab = self._build(v, w) if pending is None else pending.take(key)
+                if tab is None:
+                    return pending.fallback(key, v, w)
                 if len(_TABLES) > 256:
                     _TABLES.clear()
                 _TABLES[gkey] = tab

@@ -178,37 +178,77 @@ def _f(v: float, default: float = 0.0) -> float:
     return default if math.isnan(v) else v
 
 
+#: the fields each command uses, that must be numbers; the others (NaN as MAVLink's "unset",
+#: a waypoint's yaw, the altitude) are not flown. DO_CHANGE_SPEED's speed NaN or -1: unchanged.
+USED_FIELDS = {NAV_WAYPOINT: ("param1",), NAV_LOITER_TURNS: ("param1", "param3"),
+               NAV_LOITER_TIME: ("param1", "param3"), NAV_DELAY: ("param1",),
+               CONDITION_DELAY: ("param1",)}
+_FIELD_CODE = {"param1": MISSION_INVALID_PARAM1, "param2": MISSION_INVALID_PARAM2,
+               "param3": MISSION_INVALID_PARAM3, "param4": C.MAV_MISSION_INVALID_PARAM4,
+               "z": C.MAV_MISSION_INVALID_PARAM7}
+
+
 def check_item(it: MissionItem, wall: WallMap, p: Params) -> None:
-    """Refuse an item that cannot be driven on this wall (MissionError with the reason)."""
+    """Refuse an item that cannot be driven on this wall, or is beyond the mission sanity
+    limits (mission/params.py: mis_max_turns, mis_max_delay_s, mis_speed_min_mps; v_max_mps):
+    MissionError with the MAV_MISSION_RESULT and the reason, naming the item."""
     seq = it.seq
     for k in ("param1", "param2", "param3", "param4", "z"):
-        v = getattr(it, k)
-        if math.isinf(v):
-            raise MissionError(MISSION_INVALID, f"{it.name()}: {k} is infinite", seq)
+        if math.isinf(getattr(it, k)):
+            raise MissionError(_FIELD_CODE.get(k, MISSION_INVALID), f"{it.name()}: {k} is infinite", seq)
     if it.command not in SUPPORTED:
         raise MissionError(MISSION_UNSUPPORTED, f"{it.name()} is not supported by this vehicle", seq)
+    for k in USED_FIELDS.get(it.command, ()):
+        if math.isnan(getattr(it, k)):
+            raise MissionError(_FIELD_CODE[k], f"{it.name()}: {k} is not a number", seq)
     if it.command in POSITIONAL:
         x, y = wall.position(it)
         r = 0.0
         if it.command in (NAV_LOITER_TURNS, NAV_LOITER_TIME):
             r = abs(it.param3)
-            if math.isnan(it.param3) or r < MIN_RADIUS_M:
+            if r < MIN_RADIUS_M:
                 raise MissionError(MISSION_INVALID_PARAM3, f"{it.name()}: radius {it.param3} m "
                                    f"(at least {MIN_RADIUS_M} m)", seq)
-            if not (_f(it.param1) > 0.0):
+            if not it.param1 > 0.0:
                 raise MissionError(MISSION_INVALID_PARAM1,
                                    f"{it.name()}: param1 {it.param1} must be > 0", seq)
-        elif not (_f(it.param1) >= 0.0):
+        elif not it.param1 >= 0.0:
             raise MissionError(MISSION_INVALID_PARAM1, f"hold time {it.param1} s must be >= 0", seq)
+        _check_limits(it, p)
         wall.check_inside(x, y, r, seq, it.frame)
     elif it.command in (NAV_DELAY, CONDITION_DELAY):
-        if not (_f(it.param1, -1.0) >= 0.0):
+        if not it.param1 >= 0.0:
             raise MissionError(MISSION_INVALID_PARAM1, f"{it.name()}: delay {it.param1} s must be >= 0", seq)
+        _check_limits(it, p)
     elif it.command == DO_CHANGE_SPEED:
         v = it.param2
-        if not (math.isnan(v) or v == -1.0 or 0.0 < v <= p.v_max_mps):
+        if not (math.isnan(v) or v == -1.0 or p.mis_speed_min_mps <= v <= p.v_max_mps):
             raise MissionError(MISSION_INVALID_PARAM2,
-                               f"speed {v} m/s outside (0, {p.v_max_mps}] (v_max_mps)", seq)
+                               f"speed {v} m/s outside [{p.mis_speed_min_mps}, {p.v_max_mps}] "
+                               f"(mis_speed_min_mps, v_max_mps)", seq)
+
+
+def _check_limits(it: MissionItem, p: Params) -> None:
+    c, v = it.command, it.param1  # turns, or the time of a timed command, within the limits
+    if c == NAV_LOITER_TURNS:
+        if v > p.mis_max_turns:
+            raise MissionError(MISSION_INVALID_PARAM1,
+                               f"{it.name()}: {v:g} turns, at most {p.mis_max_turns:g} (mis_max_turns)", it.seq)
+        return
+    what = "hold time" if c == NAV_WAYPOINT else f"{it.name()}: time"
+    if v > p.mis_max_delay_s:
+        raise MissionError(MISSION_INVALID_PARAM1,
+                           f"{what} {v:g} s, at most {p.mis_max_delay_s:g} s (mis_max_delay_s)", it.seq)
+
+
+def check_duration(plan: "MissionPlan", p: Params) -> None:
+    """The mission's reference ends within mis_max_duration_s (MissionError naming the first
+    item that ends beyond it)."""
+    traj = plan.trajectory
+    if traj.duration_s > p.mis_max_duration_s:
+        late = [seq for seq, t in sorted(plan.item_end_s.items()) if t > traj.pieces[0].t0 + p.mis_max_duration_s]
+        raise MissionError(MISSION_INVALID, f"the mission lasts {traj.duration_s:.0f} s, at most "
+                           f"{p.mis_max_duration_s:.0f} s (mis_max_duration_s)", late[0] if late else None)
 
 
 def has_home(items: list[MissionItem], ardupilot: bool) -> bool:
@@ -228,6 +268,9 @@ def check_mission(items: list[MissionItem], p: Params, home_item: bool) -> None:
         if home_item and k == 0:
             continue
         check_item(it, wall, p)
+    driven = [it for it in items[1 if home_item else 0:] if it.command in POSITIONAL]
+    if driven:  # how long it lasts (check_duration), driven from its first position
+        build_plan(items, Pose(*wall.position(driven[0]), 0.0), p, home_item=home_item)
 
 
 @dataclass
@@ -316,7 +359,9 @@ def build_plan(items: list[MissionItem], start: Pose, p: Params, *, home_item: b
     item_end = {}
     for seq, n in marks:
         item_end[seq] = ends[n - 1] if n > 0 else t_start_s
-    return MissionPlan(traj, item_end, first, items[-1].seq)
+    plan = MissionPlan(traj, item_end, first, items[-1].seq)
+    check_duration(plan, p)
+    return plan
 
 
 # --- convenience constructors (tests, plan files) -------------------------------------------

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from common.params import param, register
 
+_LIMIT = "a mission sanity limit: the link's missions are checked against it"
+
 MISSION_SPECS = register((
     # --- MAVLink vehicle endpoint (companion/mavlink/) ----------------------------------
     param("mav_local_scale", "spec", "-", None, None, "mavlink",
@@ -22,6 +24,21 @@ MISSION_SPECS = register((
     param("wall_margin_m", 0.2, "m", 0.0, 10.0, "mavlink",
        "Mission positions (and circle extents) must stay this far inside the wall bounds "
        "(about half the robot's size)."),
+    # --- mission sanity limits (mission/items.py check_item, check_mission) ---------------
+    param("mis_max_duration_s", 36000.0, "s", 60.0, 604800.0, "mavlink",
+       "Longest mission accepted: its reference, driven from its first item, must end within "
+       "this. Chosen: 10 h, longer than any mission on a 10 m wall at the lowest speed; 1e30 s "
+       "loiters were accepted and flown before.", config_only=_LIMIT),
+    param("mis_max_turns", 100.0, "-", 1.0, 10000.0, "mavlink",
+       "Most turns of one NAV_LOITER_TURNS. Chosen: 100 turns of a 0.5 m circle take 1.7 h at "
+       "the default speed; 1e9 turns were accepted and flown before.", config_only=_LIMIT),
+    param("mis_max_delay_s", 3600.0, "s", 1.0, 86400.0, "mavlink",
+       "Longest time of one hold, NAV_LOITER_TIME, NAV_DELAY or CONDITION_DELAY. Chosen: 1 h.",
+       config_only=_LIMIT),
+    param("mis_speed_min_mps", 0.005, "m/s", 0.001, 0.1, "mavlink",
+       "Slowest DO_CHANGE_SPEED accepted (the fastest is v_max_mps). Chosen: the lower bound "
+       "of mis_speed_mps; a 1e-30 m/s speed was accepted before and never ended.",
+       config_only=_LIMIT),
     param("origin_lat_deg", 47.397742, "deg", -90.0, 90.0, "mavlink",
        "Latitude that wall point (0, 0) is drawn at on a ground station's map. The wall X axis "
        "maps to east and Y (up) to north. Over MAVLink it travels as float32 (~0.5 m)."),

@@ -314,6 +314,8 @@ def loads_wpl(text: str, source: str = "<wpl>", *, local_scale: float = SPEC_LOC
     home = None
     if rows[0].frame == FRAME_GLOBAL and rows[0].command == NAV_WAYPOINT:
         h, rows = rows[0], rows[1:]
+        if not math.isfinite(h.z):  # as plannedHomePosition: every number of home finite
+            raise PlanError(f"{source}: home (item 0) altitude is not finite")
         home = (h.x / 1e7, h.y / 1e7, h.z)
     return PlanFile(renumber(rows), home)
 

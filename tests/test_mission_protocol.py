@@ -92,8 +92,9 @@ def _prep(link, n=4):
 
 
 @pytest.mark.parametrize("name,bad,code", [
-    ("nan param1", lambda s, it: {"p1": math.nan} if s == 2 else None, None),  # NaN hold = 0: accepted
-    ("inf param", lambda s, it: {"p2": math.inf} if s == 2 else None, ml.MAV_MISSION_INVALID),
+    # every number flown is finite (mission/items.py USED_FIELDS): a NaN hold time is refused
+    ("nan param1", lambda s, it: {"p1": math.nan} if s == 2 else None, ml.MAV_MISSION_INVALID_PARAM1),
+    ("inf param", lambda s, it: {"p2": math.inf} if s == 2 else None, ml.MAV_MISSION_INVALID_PARAM2),
     ("out of bounds", lambda s, it: {"x": waypoint_wall(2, 50.0, 1.0, P).x, "y": waypoint_wall(2, 50.0, 1.0, P).y}
      if s == 2 else None, ml.MAV_MISSION_INVALID_PARAM6_Y),
     ("unsupported command", lambda s, it: {"command": ml.MAV_CMD_NAV_TAKEOFF} if s == 2 else None,

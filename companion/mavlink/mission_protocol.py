@@ -10,6 +10,10 @@ is refused or times out leaves the stored mission as it was. An out-of-sequence 
 ignored and the expected one requested again. MISSION_COUNT above mis_max_items is refused
 with NO_SPACE, count 0 clears.
 
+With the ArduPilot identity an uploaded home item 0 is not stored as received: it is the
+vehicle's home (the wall origin its HOME_POSITION reports), stored and served back as item 0
+whatever the ground station sent (ArduPilot does the same).
+
 Download: MISSION_REQUEST_LIST -> MISSION_COUNT; MISSION_REQUEST_INT (or legacy
 MISSION_REQUEST, answered with MISSION_ITEM) -> the item as stored; the GCS's MISSION_ACK
 ends it. Geofence (1) and rally (2) are not supported: downloads answer count 0, an upload
@@ -30,6 +34,7 @@ from mission.items import (GLOBAL_FRAMES, MISSION_ACCEPTED, MISSION_DENIED, MISS
                            MISSION_INVALID_SEQUENCE, MISSION_NO_SPACE, MISSION_OPERATION_CANCELLED,
                            MISSION_UNSUPPORTED, MissionError, MissionItem, WallMap, check_item,
                            check_mission, has_home, is_home_item)
+from mission.items import home_item as vehicle_home
 
 TYPE_MISSION, TYPE_FENCE, TYPE_RALLY, TYPE_ALL = (ml.MAV_MISSION_TYPE_MISSION, ml.MAV_MISSION_TYPE_FENCE,
                                               ml.MAV_MISSION_TYPE_RALLY, ml.MAV_MISSION_TYPE_ALL)
@@ -156,7 +161,9 @@ class MissionProtocol:
             return
         try:
             it = MissionItem.from_msg(m)
-            if not (self.home_item() and is_home_item(it)):
+            if self.home_item() and is_home_item(it):
+                it = vehicle_home(self.params())  # never stored as received: it is the vehicle's
+            else:
                 check_item(it, WallMap.from_params(self.params()), self.params())
         except MissionError as e:
             self._cancel(e.code, str(e) if e.seq is not None else f"item {m.seq}: {e}", m.seq)

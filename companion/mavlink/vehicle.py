@@ -229,16 +229,30 @@ class MavlinkVehicle:
         return bool(r)
 
     def poll(self, now: float | None = None, max_datagrams: int = 200) -> None:
+        """Read within the receive budget (companion/mavlink/receive_budget.py: messages,
+        bytes and time per call, oversized datagrams dropped unparsed, request floods
+        rate-limited), then send what is due."""
         now = self.clock() if now is None else now
+        budget = self.__dict__.get("rx_budget")
+        if budget is None:
+            from companion.mavlink.receive_budget import attach
+            budget = attach(self)
+        budget.start(now)
         for _ in range(max_datagrams):
+            if not budget.allow():
+                break
             try:
                 msgs = self._datagram_msgs()
             except OSError:
                 break
             if msgs is None:
                 break
+            budget.spent(len(msgs))
             for m in msgs:
                 self.stats["rx"] += 1
+                if budget.limited(m, now):
+                    self.stats["ignored"] += 1
+                    continue
                 try:
                     self._dispatch(m, now)
                 except Exception as e:
