@@ -35,6 +35,7 @@ from companion.mavlink.commands import Commands  # noqa: E402
 from companion.mavlink.gcs_control import MISSION_WRITES, GcsControl  # noqa: E402
 from companion.mavlink.mission_protocol import MissionProtocol  # noqa: E402
 from companion.mavlink.params_protocol import ParamProtocol, ParamStore  # noqa: E402
+from companion.mavlink.receive_budget import attach as attach_budget  # noqa: E402
 from companion.mavlink.signing import Signing, key_path_for  # noqa: E402
 from companion.mavlink.telemetry import Telemetry, VehicleSnapshot  # noqa: E402
 from companion.params import Params  # noqa: E402
@@ -104,6 +105,7 @@ class MavlinkVehicle:
             on_set_current=core.set_current)
         self.commands = Commands(self)
         self.telemetry = Telemetry(self)
+        self.rx_budget = attach_budget(self)  # reads bounded per poll (receive_budget.py)
 
     # --- who is in control -----------------------------------------------------------------
     @property
@@ -233,10 +235,7 @@ class MavlinkVehicle:
         bytes and time per call, oversized datagrams dropped unparsed, request floods
         rate-limited), then send what is due."""
         now = self.clock() if now is None else now
-        budget = self.__dict__.get("rx_budget")
-        if budget is None:
-            from companion.mavlink.receive_budget import attach
-            budget = attach(self)
+        budget = self.rx_budget
         budget.start(now)
         for _ in range(max_datagrams):
             if not budget.allow():
