@@ -295,7 +295,9 @@ def build_plan(items: list[MissionItem], start: Pose, p: Params, *, home_item: b
     first = lo if first is None else max(first, lo)
     if first >= len(items):
         raise MissionError(MISSION_INVALID, "no item to drive")
-    speed = p.mis_speed_mps
+    # resuming at ``first`` keeps the speed the items before it set (their last DO_CHANGE_SPEED)
+    speed = next((it.param2 for it in reversed(items[lo:first])
+                  if it.command == DO_CHANGE_SPEED and it.param2 > 0.0), p.mis_speed_mps)
     pivot_rate = p.mis_pivot_dps
     pose = start
     segs: list[Segment] = []

@@ -153,3 +153,27 @@ def test_paper_circle_plan_radius():
     d = [math.hypot(r.x_m - 1.575, r.y_m - 1.0) for r in pts]
     assert d == pytest.approx([0.375] * len(d), abs=0.01)
     assert pts[10].v_mps == pytest.approx(0.075)
+
+
+def test_resuming_at_an_item_keeps_the_speed_the_items_before_it_set():
+    """Issue 13: after a pause, `wp set` or a set-current, the mission drives at the speed of
+    the last DO_CHANGE_SPEED before the current item, not at mis_speed_mps."""
+    from companion.params import Params
+    from mission.items import build_plan, change_speed, home_item, waypoint_wall
+    from mission.reference import Pose
+
+    p = Params()
+    items = [home_item(p), change_speed(1, 0.2), waypoint_wall(2, 2.0, 1.0, p),
+             waypoint_wall(3, 3.0, 1.0, p), change_speed(4, 0.1), waypoint_wall(5, 4.0, 1.0, p)]
+    start = Pose(1.0, 1.0, 0.0)
+
+    def line_speeds(first):
+        plan = build_plan(items, start, p, home_item=True, first=first)
+        return [pc.seg.speed_mps for pc in plan.trajectory.pieces if hasattr(pc.seg, "length_m")]
+
+    assert line_speeds(1) == [0.2, 0.2, 0.1]
+    assert line_speeds(3) == [0.2, 0.1]  # resumed after the 0.2 m/s change
+    assert line_speeds(5) == [0.1]
+    plain = [home_item(p), waypoint_wall(1, 2.0, 1.0, p), waypoint_wall(2, 3.0, 1.0, p)]
+    plan = build_plan(plain, start, p, home_item=True, first=2)
+    assert plan.trajectory.pieces[-1].seg.speed_mps == p.mis_speed_mps  # no change before: the default
