@@ -173,7 +173,7 @@ def test_set_current_and_clear(link):
     app, gcs, before = _prep(link, 5)
     gcs.mav.mission_set_current_send(1, 1, 3)
     mc = gcs.wait("MISSION_CURRENT", cond=lambda m: m.seq == 3)
-    assert mc is not None and mc.total == 5
+    assert mc is not None and mc.total == 4  # the spec's: home item 0 not counted, last seq == total
     ack = gcs.command(ml.MAV_CMD_DO_SET_MISSION_CURRENT, 2)
     assert ack.result == ml.MAV_RESULT_ACCEPTED
     assert gcs.command(ml.MAV_CMD_DO_SET_MISSION_CURRENT, 99).result == ml.MAV_RESULT_DENIED
@@ -182,6 +182,8 @@ def test_set_current_and_clear(link):
     assert app.items == []
     gcs.mav.mission_request_list_send(1, 1, 0)
     assert gcs.wait("MISSION_COUNT").count == 0
+    # no mission: MISSION_CURRENT's total is UINT16_MAX (the spec)
+    assert gcs.wait("MISSION_CURRENT", cond=lambda m: m.total == 0xFFFF) is not None
 
 
 def test_download_bad_seq_answered(link):

@@ -241,8 +241,12 @@ class MissionProtocol:
         return len(self.items)
 
     def send_current(self) -> None:
+        # total as the spec has it: the items on the vehicle less a home item 0 (so the last
+        # item's seq == total), UINT16_MAX with no mission
         n = len(self.items)
-        self.send(self.mav.mission_current_encode(min(self.current, max(n - 1, 0)), n, self.state, 0))
+        total = n - 1 if n and self.home_item() and is_home_item(self.items[0]) else n
+        self.send(self.mav.mission_current_encode(min(self.current, max(n - 1, 0)),
+                                                  total if total > 0 else 0xFFFF, self.state, 0))
 
     def send_reached(self, seq: int) -> None:
         self.send(self.mav.mission_item_reached_encode(seq))
