@@ -34,8 +34,11 @@ import struct
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from mission.items import (FRAME_GLOBAL, GLOBAL_FRAMES, LOCAL_FRAMES, NAV_WAYPOINT, MissionItem,
-                           renumber)
+from pymavlink.dialects.v20 import common as C
+
+from common.params import Params
+from mission.items import (FRAME_GLOBAL, GLOBAL_FRAMES, LOCAL_FRAMES, NAMES, NAV_WAYPOINT, SUPPORTED,
+                           MissionItem, renumber)
 
 WPL_HEADER = "QGC WPL 110"
 MAV_AUTOPILOT_ARDUPILOTMEGA, MAV_AUTOPILOT_PX4 = 3, 12
@@ -164,7 +167,11 @@ def dumps_plan(plan: PlanFile, *, local_scale: float = SPEC_LOCAL_SCALE,
             d.update({"AMSLAltAboveTerrain": None, "Altitude": params[6] or 0.0,
                       "AltitudeMode": 1})
         out_items.append(d)
-    home = list(plan.home) if plan.home is not None else [0.0, 0.0, 0.0]
+    if plan.home is not None:
+        home = list(plan.home)
+    else:  # QGC requires one: the wall's origin (a WPL file without home), not lat/lon 0/0
+        d = Params()
+        home = [d.origin_lat_deg, d.origin_lon_deg, 0.0]
     doc = {
         "fileType": "Plan",
         "geoFence": {"circles": [], "polygons": [], "version": 2},
@@ -183,6 +190,23 @@ def dumps_plan(plan: PlanFile, *, local_scale: float = SPEC_LOCAL_SCALE,
         "version": 1,
     }
     return json.dumps(doc, indent=4, allow_nan=False) + "\n"
+
+
+def _current_item_form(d: dict, where: str) -> dict:
+    """A simple item in QGC's current form (params: 7 values). QGC still reads its two older
+    forms, and so do we: separate param1..param4 keys (type "missionItem"), then a 4-value
+    params array with the position in a separate "coordinate" [lat, lon, alt]."""
+    d = dict(d)
+    if "params" not in d and all(f"param{i}" in d for i in range(1, 5)):
+        d["params"] = [d.pop(f"param{i}") for i in range(1, 5)]
+    if d.get("type") == "missionItem":
+        d["type"] = "SimpleItem"
+    coord = d.pop("coordinate", None)
+    if coord is not None and isinstance(d.get("params"), list) and len(d["params"]) == 4:
+        if not isinstance(coord, list) or len(coord) not in (2, 3):
+            raise PlanError(f"{where}: coordinate must be [lat, lon, alt], got {coord!r}")
+        d["params"] = list(d["params"]) + list(coord) + [0.0] * (3 - len(coord))
+    return d
 
 
 def loads_plan(text: str, source: str = "<plan>", *, local_scale: float = SPEC_LOCAL_SCALE) -> PlanFile:
@@ -206,6 +230,8 @@ def loads_plan(text: str, source: str = "<plan>", *, local_scale: float = SPEC_L
             warnings.append(f"{key} ignored: this vehicle supports neither geofence nor rally points")
     home = None
     hp = mis.get("plannedHomePosition")
+    if isinstance(hp, list) and len(hp) == 3 and hp[2] is None:
+        hp = [hp[0], hp[1], 0.0]  # QGC writes a null altitude when it has none: a wall has no use for it
     if hp is not None:
         if (not isinstance(hp, list) or len(hp) != 3
                 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in hp)):
@@ -222,6 +248,7 @@ def loads_plan(text: str, source: str = "<plan>", *, local_scale: float = SPEC_L
         where = f"{source}: mission item {k}"
         if not isinstance(d, dict):
             raise PlanError(f"{where}: not an object")
+        d = _current_item_form(d, where)
         typ = d.get("type")
         if typ == "ComplexItem":
             raise PlanError(f"{where}: ComplexItem {d.get('complexItemType', '?')!r} has no MAVLink "
@@ -328,9 +355,19 @@ def load(path: str | Path, *, local_scale: float = SPEC_LOCAL_SCALE) -> PlanFile
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
         raise PlanError(f"{path}: {e}") from None
-    if text.lstrip().startswith("{"):
-        return loads_plan(text, str(path), local_scale=local_scale)
-    return loads_wpl(text, str(path), local_scale=local_scale)
+    pl = (loads_plan if text.lstrip().startswith("{") else loads_wpl)(text, str(path), local_scale=local_scale)
+    for k, it in enumerate(pl.items):  # refused here, not first at upload, with both numbers
+        if it.command not in SUPPORTED:
+            raise PlanError(f"{path}: mission item {k} of the file (vehicle item {k + 1} after home): "
+                            f"{_command_name(it.command)} is not flown by this vehicle; it flies "
+                            + ", ".join(sorted(NAMES.get(c, str(c)) for c in SUPPORTED)))
+    return pl
+
+
+def _command_name(command: int) -> str:
+    """MAV_CMD_DO_JUMP -> 'DO_JUMP' (pymavlink's enum), or 'command N' if it has none."""
+    e = C.enums["MAV_CMD"].get(command)
+    return e.name.removeprefix("MAV_CMD_") if e is not None else f"command {command}"
 
 
 def save(plan: PlanFile, path: str | Path, *, local_scale: float = SPEC_LOCAL_SCALE) -> None:

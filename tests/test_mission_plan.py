@@ -177,3 +177,50 @@ def test_resuming_at_an_item_keeps_the_speed_the_items_before_it_set():
     plain = [home_item(p), waypoint_wall(1, 2.0, 1.0, p), waypoint_wall(2, 3.0, 1.0, p)]
     plan = build_plan(plain, start, p, home_item=True, first=2)
     assert plan.trajectory.pieces[-1].seg.speed_mps == p.mis_speed_mps  # no change before: the default
+
+
+def test_qgc_older_item_forms_and_a_null_home_altitude_read_as_the_current_form():
+    """Issue 13: QGC still reads its older simple items (separate param1..param4; a 4-value
+    params array with a "coordinate"), and writes a null home altitude: so do we."""
+    text = mp.dumps_plan(sample_plan())
+    doc = json.loads(text)
+    cur = doc["mission"]["items"]
+    old = []
+    for k, d in enumerate(cur):
+        d = dict(d)
+        ps = d.pop("params")
+        if k % 2:  # QGC's second form: 4 params and the position apart
+            d["params"], d["coordinate"] = ps[:4], ps[4:]
+        else:  # its first: each param its own key, type "missionItem"
+            d.update({f"param{i + 1}": v for i, v in enumerate(ps[:4])}, coordinate=ps[4:],
+                     type="missionItem")
+        old.append(d)
+    doc["mission"]["items"] = old
+    doc["mission"]["plannedHomePosition"] = [HOME[0], HOME[1], None]
+    got = mp.loads_plan(json.dumps(doc))
+    assert mp.same_items(got.items, mp.loads_plan(text).items)
+    assert got.home == (HOME[0], HOME[1], 0.0)
+    doc["mission"]["items"][1]["coordinate"] = "here"
+    with pytest.raises(mp.PlanError, match=r"mission item 1: coordinate must be \[lat, lon, alt\]"):
+        mp.loads_plan(json.dumps(doc))
+
+
+@pytest.mark.parametrize("command,name", [(183, "DO_SET_SERVO"), (177, "DO_JUMP"), (22, "NAV_TAKEOFF")])
+def test_unsupported_command_refused_at_load_with_both_numbers(tmp_path, command, name):
+    pl = sample_plan()
+    bad = MissionItem(2, 2, command, 1.0, 1.0, 0.0, 0.0, 0, 0, 0.0)
+    f = tmp_path / "bad.plan"
+    mp.save(mp.PlanFile(renumber(pl.items[:2] + [bad] + pl.items[2:]), HOME), f)
+    with pytest.raises(mp.PlanError, match=rf"mission item 2 of the file \(vehicle item 3 after home\): "
+                                           rf"{name}\b.* is not flown by this vehicle"):
+        mp.load(f)
+
+
+def test_a_wpl_without_home_saved_as_plan_gets_the_wall_origin_not_0_0(tmp_path):
+    wpl = tmp_path / "nohome.txt"
+    wpl.write_text("QGC WPL 110\n0\t0\t2\t93\t2.0\t0\t0\t0\t0\t0\t0\t1\n", encoding="utf-8")
+    pl = mp.load(wpl)
+    assert pl.home is None
+    out = tmp_path / "nohome.plan"
+    mp.save(pl, out)
+    assert json.loads(out.read_text())["mission"]["plannedHomePosition"] == [P.origin_lat_deg, P.origin_lon_deg, 0.0]
