@@ -56,7 +56,7 @@ class MissionProtocol:
     def __init__(self, mav, *, params: Callable, clock: Callable[[], float], send, statustext,
                  home_item: Callable[[], bool], upload_refusal: Callable[[], str | None],
                  on_stored: Callable[[list[MissionItem]], None],
-                 on_set_current: Callable[[int], str | None]) -> None:
+                 on_set_current: Callable[[int], str | None], file=None) -> None:
         self.mav, self.params, self.clock, self.send, self.statustext = mav, params, clock, send, statustext
         self.home_item, self.upload_refusal = home_item, upload_refusal
         self.on_stored, self.on_set_current = on_stored, on_set_current
@@ -66,6 +66,8 @@ class MissionProtocol:
         self._up: _Upload | None = None
         self._last_ack: tuple[tuple[int, int], int, int] | None = None  # partner, last seq, result
         self.stats = {"uploads": 0, "refused": 0, "timeouts": 0, "rerequests": 0}
+        self.file = file  # the mission kept across restarts (mission_file.py), or None
+        self._restored = file is None
 
     # --- helpers ---------------------------------------------------------------------------
     def _ack(self, partner, result: int, mission_type: int) -> None:
@@ -216,9 +218,17 @@ class MissionProtocol:
         self.state = STATE_NOT_STARTED if items else STATE_NO_MISSION
         self.on_stored(self.items)
         self.send_current()
+        if self.file is not None and self._restored:
+            self.file.save(self.items)
 
     # --- periodic ----------------------------------------------------------------------------
     def poll(self) -> None:
+        if not self._restored:  # the saved mission, once the vehicle is up
+            self._restored = True
+            items = self.file.load(lambda its: check_mission(its, self.params(), has_home(its, self.home_item())))
+            if items:
+                self._store(items)
+                self.statustext(6, f"mission restored: {len(items)} items")
         up = self._up
         if up is None:
             return

@@ -33,6 +33,7 @@ from companion.logchannels import severity_level  # noqa: E402
 from companion.mavlink import modes  # noqa: E402
 from companion.mavlink.commands import Commands  # noqa: E402
 from companion.mavlink.gcs_control import MISSION_WRITES, GcsControl  # noqa: E402
+from companion.mavlink.mission_file import MissionFile, mission_path_for  # noqa: E402
 from companion.mavlink.mission_protocol import MissionProtocol  # noqa: E402
 from companion.mavlink.params_protocol import ParamProtocol, ParamStore  # noqa: E402
 from companion.mavlink.receive_budget import attach as attach_budget  # noqa: E402
@@ -71,6 +72,12 @@ class VehicleCore(Protocol):
     def snapshot(self) -> VehicleSnapshot: ...
 
 
+def mission_file(param_path, warn) -> MissionFile | None:
+    """Where the mission is kept across restarts (beside the parameter file), if anywhere."""
+    path = mission_path_for(param_path)
+    return MissionFile(path, warn) if path is not None else None
+
+
 class MavlinkVehicle:
     def __init__(self, core: VehicleCore, store: ParamStore, url: str, *,
                  clock: Callable[[], float] = time.monotonic,
@@ -102,7 +109,7 @@ class MavlinkVehicle:
             self.mav, params=lambda: self.store.params, clock=clock, send=self.send,
             statustext=self.statustext, home_item=lambda: self.home_item,
             upload_refusal=core.upload_refusal, on_stored=core.mission_stored,
-            on_set_current=core.set_current)
+            on_set_current=core.set_current, file=mission_file(store.path, lambda text: log("warning", text)))
         self.commands = Commands(self)
         self.telemetry = Telemetry(self)
         self.rx_budget = attach_budget(self)  # reads bounded per poll (receive_budget.py)
