@@ -193,6 +193,7 @@ class Companion:
         if why:
             return f"arming refused: {why}"
         self.armed = True
+        self.home = self.pose()  # home is where the robot was armed (ArduPilot's), RTL's goal
         self._changed("armed")
         if self._mode.drives:
             why = self.start_driving()

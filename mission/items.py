@@ -390,8 +390,8 @@ def change_speed(seq: int, speed_mps: float) -> MissionItem:
     return MissionItem(seq, FRAME_MISSION, DO_CHANGE_SPEED, 1.0, speed_mps, -1.0, 0.0, 0, 0, float("nan"))
 
 
-def home_item(p: Params) -> MissionItem:
-    lat, lon = WallMap.from_params(p).wall_to_latlon(0.0, 0.0)
+def home_item(p: Params, x_m: float = 0.0, y_m: float = 0.0) -> MissionItem:
+    lat, lon = WallMap.from_params(p).wall_to_latlon(x_m, y_m)  # home at wall (x_m, y_m)
     return MissionItem(0, FRAME_GLOBAL, NAV_WAYPOINT, 0, 0, 0, 0, round(lat * 1e7), round(lon * 1e7), 0.0)
 
 

@@ -311,8 +311,8 @@ def test_mission_protocol_abuse_keeps_the_stored_mission(param_file):
             send_item(gcs, items[seq])
         time.sleep(2.5)
         assert th.is_alive()
-        got = [(i.seq, i.x, i.y) for i in app.items]
-        assert got in ([], [(i.seq, i.x, i.y) for i in items[:5]]), got
+        got = [(i.seq, i.x, i.y) for i in app.items[1:]]  # item 0 is always the vehicle's home
+        assert got in ([], [(i.seq, i.x, i.y) for i in items[1:5]]), got
         # and the protocol still works: the reference mission goes back
         ref = wp_items(4)
         ack = upload(gcs, ref)

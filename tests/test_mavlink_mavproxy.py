@@ -128,7 +128,7 @@ def test_wp_load_list_arm_mode_auto(mavproxy_vehicle, tmp_path):
     mpx.send(f"wp load {wpl}")
     mpx.expect("Got MISSION_ACK: TYPE_MISSION: ACCEPTED", 5.0)
     wait_for(lambda: len(app.items) == len(expected), 2.0)
-    assert mp.same_items(app.items, expected, wire=True), (app.items, expected)
+    assert mp.same_items(app.items[1:], expected[1:], wire=True), (app.items, expected)  # 0: home
     assert app.items[0].frame == 0 and app.home_item  # the WPL home line is item 0, not driven
 
     mpx.send("wp list")

@@ -203,7 +203,7 @@ def test_qgc_connect_upload_and_start(qgc):
                                     it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, 0)
         t_req = time.monotonic()
     assert served == set(range(len(items)))
-    assert mp.same_items(app.items, items, wire=True)
+    assert mp.same_items(app.items[1:], items[1:], wire=True)  # item 0: the vehicle's home
 
     # --- read it back (QGC reloads after writing) ----------------------------------------
     c = q.timed("MISSION_REQUEST_LIST after upload", "MISSION_COUNT", PLAN_ACK_S,
@@ -212,7 +212,8 @@ def test_qgc_connect_upload_and_start(qgc):
     for k in range(c.count):
         got = q.timed("MISSION_REQUEST_INT", "MISSION_ITEM_INT", PLAN_RETRY_S, lambda m, k=k: m.seq == k,
                       lambda k=k: q.mav.mission_request_int_send(1, 1, k, 0))
-        assert (got.frame, got.command, got.x, got.y) == (items[k].frame, items[k].command, items[k].x, items[k].y)
+        want = app.items[0] if k == 0 else items[k]  # item 0 comes back as the vehicle's home
+        assert (got.frame, got.command, got.x, got.y) == (want.frame, want.command, want.x, want.y)
     q.mav.mission_ack_send(1, 1, 0, 0)
 
     # --- APMFirmwarePlugin::startMission -------------------------------------------------

@@ -132,9 +132,10 @@ def test_home_item_stored_as_the_vehicles_home(link):
     bad_home = {"p1": math.nan, "p2": math.nan, "p3": math.nan, "p4": math.nan, "x": 2**31 - 1, "z": math.nan}
     ack = upload(gcs, _mission(), bad=lambda s, it: bad_home if s == 0 else None)
     assert ack.type == ml.MAV_MISSION_ACCEPTED
-    assert app.items[0] == home_item(P)  # not as received
+    h = home_item(P, app.home.x_m, app.home.y_m)  # the vehicle's home: where the robot started
+    assert app.items[0] == h  # not as received
+    assert abs(h.y - home_item(P, 1.0, 1.0).y) <= 1 and abs(h.x - home_item(P, 1.0, 1.0).x) <= 1
     got = download(gcs)
-    h = home_item(P)
     assert (got[0].x, got[0].y, got[0].frame, got[0].command) == (h.x, h.y, h.frame, h.command)
     assert all(math.isfinite(v) for v in (got[0].param1, got[0].param2, got[0].param3, got[0].param4, got[0].z))
     assert len(got) == 3 and got[2].x == _mission()[2].x

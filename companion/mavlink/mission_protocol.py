@@ -56,7 +56,8 @@ class MissionProtocol:
     def __init__(self, mav, *, params: Callable, clock: Callable[[], float], send, statustext,
                  home_item: Callable[[], bool], upload_refusal: Callable[[], str | None],
                  on_stored: Callable[[list[MissionItem]], None],
-                 on_set_current: Callable[[int], str | None], file=None) -> None:
+                 on_set_current: Callable[[int], str | None], file=None,
+                 home: Callable[[], MissionItem] | None = None) -> None:
         self.mav, self.params, self.clock, self.send, self.statustext = mav, params, clock, send, statustext
         self.home_item, self.upload_refusal = home_item, upload_refusal
         self.on_stored, self.on_set_current = on_stored, on_set_current
@@ -67,6 +68,7 @@ class MissionProtocol:
         self._last_ack: tuple[tuple[int, int], int, int] | None = None  # partner, last seq, result
         self.stats = {"uploads": 0, "refused": 0, "timeouts": 0, "rerequests": 0}
         self.file = file  # the mission kept across restarts (mission_file.py), or None
+        self.home = home or (lambda: vehicle_home(self.params()))  # the vehicle's home as item 0
         self._restored = file is None
 
     # --- helpers ---------------------------------------------------------------------------
@@ -164,7 +166,7 @@ class MissionProtocol:
         try:
             it = MissionItem.from_msg(m)
             if self.home_item() and is_home_item(it):
-                it = vehicle_home(self.params())  # never stored as received: it is the vehicle's
+                it = self.home()  # never stored as received: it is the vehicle's
             else:
                 check_item(it, WallMap.from_params(self.params()), self.params())
         except MissionError as e:

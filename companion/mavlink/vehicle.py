@@ -41,6 +41,7 @@ from companion.mavlink.signing import Signing, key_path_for  # noqa: E402
 from companion.mavlink.telemetry import Telemetry, VehicleSnapshot  # noqa: E402
 from companion.params import Params  # noqa: E402
 from mission.items import MissionItem, WallMap  # noqa: E402
+from mission.items import home_item as vehicle_home_item  # noqa: E402
 
 COMPID = 1
 MAV_TYPE_GROUND_ROVER, MAV_TYPE_GCS = mavlink.MAV_TYPE_GROUND_ROVER, mavlink.MAV_TYPE_GCS
@@ -109,7 +110,8 @@ class MavlinkVehicle:
             self.mav, params=lambda: self.store.params, clock=clock, send=self.send,
             statustext=self.statustext, home_item=lambda: self.home_item,
             upload_refusal=core.upload_refusal, on_stored=core.mission_stored,
-            on_set_current=core.set_current, file=mission_file(store.path, lambda text: log("warning", text)))
+            on_set_current=core.set_current, file=mission_file(store.path, lambda text: log("warning", text)),
+            home=self.home_mission_item)
         self.commands = Commands(self)
         self.telemetry = Telemetry(self)
         self.rx_budget = attach_budget(self)  # reads bounded per poll (receive_budget.py)
@@ -197,8 +199,17 @@ class MavlinkVehicle:
             self.capabilities(), (0 << 24) | (1 << 16) | (0 << 8) | 255, 0, 0, 0,
             b"wallclb\0", [0] * 8, [0] * 8, 0, 0, 0x57434C42 + self.sysid))
 
+    def home_xy(self) -> tuple[float, float]:
+        """The vehicle's home on the wall: where the robot was armed (or started), which RTL
+        drives back to; the wall origin for a core that keeps none."""
+        h = getattr(self.core, "home", None)
+        return (h.x_m, h.y_m) if h is not None else (0.0, 0.0)
+
+    def home_mission_item(self) -> MissionItem:
+        return vehicle_home_item(self.store.params, *self.home_xy())
+
     def send_home(self) -> None:
-        lat, lon = self.wall.wall_to_latlon(0.0, 0.0)
+        lat, lon = self.wall.wall_to_latlon(*self.home_xy())
         self.send(self.mav.home_position_encode(int(round(lat * 1e7)), int(round(lon * 1e7)), 0,
                                                 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0))
 
