@@ -148,6 +148,8 @@ def test_wp_load_list_arm_mode_auto(mavproxy_vehicle, tmp_path):
     assert app.plan.first == 1  # driving from the first item after home
     # progress reaches MAVProxy (MISSION_CURRENT / MISSION_ITEM_REACHED)
     mpx.expect("waypoint 2", 5.0)
+    # the wall is the geofence, healthy while the robot is on it: no false breach on connect
+    assert not any("fence breach" in x.lower() for x in mpx.lines), [x for x in mpx.lines if "fence" in x.lower()]
     print(f"MAVProxy parameters received {t_params:.2f} s after connect")
 
 

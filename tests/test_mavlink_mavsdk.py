@@ -103,3 +103,16 @@ def test_mission_raw_local_frame(sdk):
     with pytest.raises(Exception):
         raw.upload_mission(bad)
     assert len(app.items) == 2
+
+
+def test_health_is_ok_and_armable_on_the_wall(sdk):
+    """Issue 13: MAVSDK's usual 'wait until position is OK' loop ends. SYS_STATUS reports the
+    UWB tag as the position source, the pre-arm checks' bit and the wall as the geofence."""
+    _, system, _ = sdk
+    tel = Telemetry(system)
+    end = time.monotonic() + 5.0
+    h = tel.health()
+    while not (h.is_global_position_ok and h.is_local_position_ok and h.is_armable) and time.monotonic() < end:
+        time.sleep(0.2)
+        h = tel.health()
+    assert h.is_global_position_ok and h.is_local_position_ok and h.is_home_position_ok and h.is_armable, h

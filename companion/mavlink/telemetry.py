@@ -55,6 +55,16 @@ class VehicleSnapshot:
         self.omega1_cmd_rps, self.omega2_cmd_rps, self.fan_cmd_rpm = cmd.omega1_rps, cmd.omega2_rps, fan_rpm
 
 
+# SYS_STATUS bits (MAV_SYS_STATUS_SENSOR). The UWB tag is the robot's absolute position
+# source: it is reported as the GPS (MAVSDK's global and local position health follow it); the
+# wall's area is the geofence (MAVProxy reports a breach when its health bit clears); the
+# pre-arm checks' bit is what MAVSDK's is_armable reads (measured with MAVSDK 4.1).
+MAV_GYRO, MAV_ACCEL, MAV_DIFF_PRESSURE, MAV_POSITION = 0x1, 0x2, 0x10, 0x20
+MAV_XY_CONTROL, MAV_MOTORS, MAV_GEOFENCE, MAV_AHRS, MAV_PREARM = 0x4000, 0x8000, 0x100000, 0x200000, 0x10000000
+SENSORS_PRESENT = (MAV_GYRO | MAV_ACCEL | MAV_DIFF_PRESSURE | MAV_POSITION | MAV_XY_CONTROL | MAV_MOTORS
+                   | MAV_GEOFENCE | MAV_AHRS | MAV_PREARM)
+
+
 @dataclass
 class Stream:
     name: str
@@ -158,14 +168,20 @@ class Telemetry:
 
     def _sys_status(self) -> None:
         s = self._snap()
-        # MAV_SYS_STATUS_SENSOR: 3D_GYRO 1, DIFFERENTIAL_PRESSURE 16, MOTOR_OUTPUTS 0x8000,
-        # AHRS 0x200000 (the estimator).
-        present = 1 | 16 | 0x8000 | 0x200000
+        present = SENSORS_PRESENT
         health = present
         if s.health != Health.OK:
-            health &= ~0x200000
+            health &= ~(MAV_AHRS | MAV_XY_CONTROL)
+        if s.health == Health.FAILED:
+            health &= ~MAV_POSITION
         if s.dp_pa < s.dp_min_pa:
-            health &= ~16
+            health &= ~MAV_DIFF_PRESSURE
+        w = self.v.wall
+        if not (w.x_min <= s.x_m <= w.x_max and w.y_min <= s.y_m <= w.y_max):
+            health &= ~MAV_GEOFENCE  # off the wall's area: the fence is breached
+        refusal = getattr(getattr(self.v.core, "failsafes", None), "arming_refusal", None)
+        if refusal is None or refusal(False):
+            health &= ~MAV_PREARM  # armable only while the pre-arm checks pass
         self.v.send(self.v.mav.sys_status_encode(present, present, health, s.load_permille,
                                                  0xFFFF, -1, -1, 0, 0, 0, 0, 0, 0))
 
