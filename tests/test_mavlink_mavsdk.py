@@ -87,6 +87,19 @@ def test_param_get_set(sdk):
     assert app.params.Ks == Params().Ks
 
 
+def test_every_exposed_parameter_reads_choices_included(sdk):
+    """Issue 13: MAVSDK reads no UINT8 parameter (WRONG_TYPE): choices go as INT32 indices."""
+    from companion.mavlink.params_protocol import EXPOSED, param_id_of
+
+    app, system, _ = sdk
+    prm = Param(system)
+    allp = prm.get_all_params()
+    got = {p.name for p in allp.int_params} | {p.name for p in allp.float_params}
+    assert got == {param_id_of(s.name) for s in EXPOSED}
+    spec = next(s for s in EXPOSED if s.name == "fs_gcs_action")
+    assert prm.get_param_int("fs_gcs_action") == spec.choices.index(app.params.fs_gcs_action)
+
+
 def test_mission_raw_local_frame(sdk):
     app, system, _ = sdk
     raw = MissionRaw(system)

@@ -4,7 +4,8 @@
 - Ids: MAVLink allows 16 characters; a longer name is sent as its first 11 characters,
   '_' and 4 hex digits of its CRC-32 (stable, unique, checked at import). ``param_id_of``
   and ``name_of`` convert.
-- Types: floats REAL32; integers INT32; choices UINT8 holding the choice's index.
+- Types: floats REAL32; integers INT32; choices INT32 holding the choice's index (MAVSDK 4
+  reads no UINT8 parameter: WRONG_TYPE).
   Integers are encoded byte-wise (the int's bytes in the float field) with the PX4 identity
   and C-cast (float(value)) with the ArduPilot identity, as those clients expect;
   AUTOPILOT_VERSION announces which.
@@ -62,9 +63,7 @@ def name_of(param_id: str) -> str | None:
 
 
 def mav_type(spec: ParamSpec) -> int:
-    if spec.choices:
-        return MAV_PARAM_TYPE_UINT8
-    return MAV_PARAM_TYPE_INT32 if spec.kind is int else MAV_PARAM_TYPE_REAL32
+    return MAV_PARAM_TYPE_INT32 if spec.choices or spec.kind is int else MAV_PARAM_TYPE_REAL32
 
 
 def encode(spec: ParamSpec, value, bytewise: bool) -> float:
@@ -76,8 +75,7 @@ def encode(spec: ParamSpec, value, bytewise: bool) -> float:
     else:
         return float(value)
     if bytewise:
-        fmt = "<B3x" if spec.choices else "<i"
-        return struct.unpack("<f", struct.pack(fmt, iv))[0]
+        return struct.unpack("<f", struct.pack("<i", iv))[0]
     return float(iv)
 
 
@@ -86,7 +84,7 @@ def decode(spec: ParamSpec, wire: float, bytewise: bool):
     if spec.choices or spec.kind is int:
         if bytewise:
             raw = struct.pack("<f", wire)
-            return raw[0] if spec.choices else struct.unpack("<i", raw)[0]
+            return struct.unpack("<i", raw)[0]
         if not math.isfinite(wire):
             raise ValueError(f"parameter {spec.name!r}: {wire!r} is not finite")
         return int(wire) if wire == int(wire) else wire
