@@ -82,7 +82,8 @@ def test_param_get_set(sdk):
     assert prm.get_param_int("mis_max_items") == 500
     prm.set_param_int("mis_max_items", 400)
     assert app.params.mis_max_items == 400
-    with pytest.raises(Exception):
+    # refused with PARAM_ERROR: MAVSDK names the reason at once (it said TIMEOUT after retries)
+    with pytest.raises(Exception, match="VALUE_OUT_OF_RANGE"):
         prm.set_param_float("Ks", 99.0)
     assert app.params.Ks == Params().Ks
 

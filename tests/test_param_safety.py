@@ -61,7 +61,8 @@ def test_robot_configuration_is_read_only_over_mavlink(make_companion, param_fil
         cap.said.clear()
         _set(app, name, wire)
         assert app.params == before, name
-        (pv,) = cap.sent
+        err, pv = cap.sent  # PARAM_ERROR (the refusal), then PARAM_VALUE (the stored value)
+        assert err.get_type() == "PARAM_ERROR" and err.error == ml.MAV_PARAM_ERROR_PERMISSION_DENIED
         assert pv.param_id == param_id_of(name)
         assert pv.param_value == pytest.approx(encode(spec(name), getattr(before, name), False))
         (text,) = cap.said

@@ -190,6 +190,7 @@ class ParamProtocol:
         name = name_of(pid)
         if name is None:
             self.statustext(4, f"param set refused: no parameter {pid!r}")
+            self._error(m, -1, ml.MAV_PARAM_ERROR_DOES_NOT_EXIST)
             return
         k = _INDEX[name]
         spec = EXPOSED[k]
@@ -208,11 +209,18 @@ class ParamProtocol:
                     new = self.store.set(name, value)
             except (ValueError, TypeError, OverflowError) as e:
                 why = f"param set refused: {e}"
+        if why:  # PARAM_ERROR (the protocol's refusal, for clients that read it), then the echo
+            code = ml.MAV_PARAM_ERROR_PERMISSION_DENIED if not spec.tunable else ml.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE
+            self._error(m, k, code)
         self.send(self._value_msg(k))
         if why:
             self.statustext(4, why)
         else:
             self.on_change(new)
+
+    def _error(self, m, index: int, code: int) -> None:
+        self.send(self.mav.param_error_encode(m.get_srcSystem(), m.get_srcComponent(),
+                                              _pid(m.param_id).encode()[:16], index, code))
 
     def poll(self) -> None:
         for _ in range(min(self.per_poll, len(self._queue))):
