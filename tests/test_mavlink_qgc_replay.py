@@ -174,12 +174,16 @@ def test_qgc_connect_upload_and_start(qgc):
                   lambda: q.mav.param_set_send(1, 1, b"Kx", pv.param_value, pv.param_type))
     assert pv2.param_value == pytest.approx(pv.param_value)
 
-    # --- mission, fence, rally downloads (empty vehicle) -------------------------------
+    # --- mission, fence, rally downloads (empty vehicle; the fence is the wall) ---------
     for mt in (0, 1, 2):
         c = q.timed(f"MISSION_REQUEST_LIST type {mt}", "MISSION_COUNT", PLAN_ACK_S,
                     lambda m, mt=mt: m.mission_type == mt,
                     lambda mt=mt: q.mav.mission_request_list_send(1, 1, mt))
-        assert c.count == 0
+        assert c.count == (4 if mt == 1 else 0)
+        for k in range(c.count):  # QGC reads each item, then acknowledges
+            q.timed(f"MISSION_REQUEST_INT type {mt}", "MISSION_ITEM_INT", PLAN_RETRY_S,
+                    lambda m, k=k, mt=mt: m.seq == k and m.mission_type == mt,
+                    lambda k=k, mt=mt: q.mav.mission_request_int_send(1, 1, k, mt))
         q.mav.mission_ack_send(1, 1, 0, mt)
 
     # --- upload a plan as QGC does: home as item 0, waypoints frame 3 -------------------

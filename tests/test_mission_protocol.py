@@ -10,7 +10,7 @@ import pytest
 
 from companion.params import Params
 from mavlink_support import Gcs, running_companion
-from mission.items import home_item, waypoint_wall
+from mission.items import WallMap, home_item, waypoint_wall
 from pymavlink.dialects.v20 import common as ml
 pytestmark = pytest.mark.process  # every test here talks over loopback UDP or to a subprocess
 
@@ -158,12 +158,25 @@ def test_upload_halfway_times_out_and_keeps_mission(link):
     assert _stored(app) == before
 
 
-def test_fence_and_rally_empty(link):
+def test_the_wall_is_the_fence_and_rally_points_are_none(link):
     app, gcs = link
+    # the geofence downloads as the wall's usable area: one inclusion polygon of 4 vertices
+    gcs.mav.mission_request_list_send(1, 1, 1)
+    assert gcs.wait("MISSION_COUNT", cond=lambda m: m.mission_type == 1).count == 4
+    wm = WallMap.from_params(P)
+    corners = []
+    for k in range(4):
+        gcs.mav.mission_request_int_send(1, 1, k, 1)
+        it = gcs.wait("MISSION_ITEM_INT", cond=lambda m, k=k: m.seq == k and m.mission_type == 1)
+        assert it.command == ml.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION and it.param1 == 4
+        corners.append(wm.latlon_to_wall(it.x / 1e7, it.y / 1e7))
+    want = [(wm.x_min + wm.margin, wm.y_min + wm.margin), (wm.x_max - wm.margin, wm.y_min + wm.margin),
+            (wm.x_max - wm.margin, wm.y_max - wm.margin), (wm.x_min + wm.margin, wm.y_max - wm.margin)]
+    for (x, y), (wx, wy) in zip(corners, want):  # to the lat/lon grid's 1e-7 deg and the map's projection
+        assert abs(x - wx) < 0.02 and abs(y - wy) < 0.02, (corners, want)
+    gcs.mav.mission_request_list_send(1, 1, 2)
+    assert gcs.wait("MISSION_COUNT", cond=lambda m: m.mission_type == 2).count == 0
     for mt in (1, 2):
-        gcs.mav.mission_request_list_send(1, 1, mt)
-        c = gcs.wait("MISSION_COUNT", cond=lambda m, mt=mt: m.mission_type == mt)
-        assert c.count == 0
         gcs.mav.mission_count_send(1, 1, 0, mt)
         assert gcs.wait("MISSION_ACK").type == ml.MAV_MISSION_ACCEPTED
         gcs.mav.mission_count_send(1, 1, 3, mt)

@@ -52,6 +52,18 @@ class _Upload:
     retries: int = 0
 
 
+def wall_fence(w: WallMap) -> list[MissionItem]:
+    """The wall's usable area as a geofence: one inclusion polygon of its four corners
+    (MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, param1 = vertex count), in lat/lon."""
+    lo_x, hi_x, lo_y, hi_y = w.x_min + w.margin, w.x_max - w.margin, w.y_min + w.margin, w.y_max - w.margin
+    out = []
+    for k, (x, y) in enumerate(((lo_x, lo_y), (hi_x, lo_y), (hi_x, hi_y), (lo_x, hi_y))):
+        lat, lon = w.wall_to_latlon(x, y)
+        out.append(MissionItem(k, 0, ml.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, 4.0, 0.0, 0.0, 0.0,
+                               round(lat * 1e7), round(lon * 1e7), 0.0, 0, 1, TYPE_FENCE))
+    return out
+
+
 class MissionProtocol:
     def __init__(self, mav, *, params: Callable, clock: Callable[[], float], send, statustext,
                  home_item: Callable[[], bool], upload_refusal: Callable[[], str | None],
@@ -96,8 +108,7 @@ class MissionProtocol:
         elif t in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             self._on_item(partner, m)
         elif t == "MISSION_REQUEST_LIST":
-            n = len(self.items) if mt == TYPE_MISSION else 0
-            self.send(self.mav.mission_count_encode(partner[0], partner[1], n, mt))
+            self.send(self.mav.mission_count_encode(partner[0], partner[1], len(self._list(mt)), mt))
         elif t in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             self._on_request(partner, int(m.seq), mt, legacy=(t == "MISSION_REQUEST"))
         elif t == "MISSION_CLEAR_ALL":
@@ -198,12 +209,20 @@ class MissionProtocol:
         self._last_ack = (up.partner, seq, code) if seq is not None else None
         self._refuse(up.partner, code, reason, up.mission_type)
 
+    def _list(self, mt: int) -> list[MissionItem]:
+        """What a download of mission type ``mt`` serves: the mission, or the geofence (the
+        wall itself, read-only), or no rally points."""
+        if mt == TYPE_MISSION:
+            return self.items
+        return wall_fence(WallMap.from_params(self.params())) if mt == TYPE_FENCE else []
+
     def _on_request(self, partner, seq: int, mt: int, legacy: bool) -> None:
-        if mt != TYPE_MISSION or not 0 <= seq < len(self.items):
+        items = self._list(mt)
+        if not 0 <= seq < len(items):
             self._ack(partner, MISSION_INVALID_SEQUENCE, mt)
             return
-        it = self.items[seq]
-        cur = int(seq == self.current)
+        it = items[seq]
+        cur = int(seq == self.current and mt == TYPE_MISSION)
         if legacy:
             k = 1e7 if it.frame in GLOBAL_FRAMES else 1e4
             self.send(self.mav.mission_item_encode(
