@@ -45,8 +45,8 @@ from common.messages import TrueState
 from companion.params import Params
 # the kernel's constants and the layout of its vectors, re-exported: sitl.plant is the API
 from sitl.plant_contact import JAC_TANGENT, PITCH_TIP_MARGIN, SAT_LEVEL  # noqa: F401
-from sitl.plant_kernel import (DETACH_LOAD_FRAC, SLID_SPEED_MPS, SLID_TIME_S, SLIDE_DISTANCE_M,  # noqa: F401
-                               SLIP_SPEED_MPS, SLIP_TIME_S, _kernel)
+from sitl.plant_kernel import (DETACH_LOAD_FRAC, SLIDE_DISTANCE_M, SLIP_SPEED_MPS,  # noqa: F401
+                               SLIP_TIME_S, _kernel)
 from sitl.plant_layout import (A_AXP, A_AYP, A_CNT, A_EV_DET, A_EV_SLID, A_EV_TIP, A_EV_TSLIP,  # noqa: F401
                                ENDING_EVENTS,
                                A_SLIDT, EVENT_NAMES, IDP, IFAN, IOM1, IOM2, IPSI, IVX, IVY, IWZ,

@@ -42,7 +42,6 @@ SLIP_SPEED_MPS = 0.05  # 'track_slip': a belt's speed against the wall above thi
 SLIP_TIME_S = 0.5  # ... continuously for this long
 DETACH_LOAD_FRAC = 0.05  # 'detached': the tracks carry less than this share of the weight
 #                          (1.3 N for the paper's robot: dp ~ 40 Pa on a vertical wall)
-SLID_SPEED_MPS, SLID_TIME_S = SLIP_SPEED_MPS, SLIP_TIME_S  # the old names, for readers of both
 
 #: the scalar parameters of a step (half = l/2), read from pv once per call before the step
 #: loop. pv might alias the arrays the loop writes, so a read of pv inside the loop is

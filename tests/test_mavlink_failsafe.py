@@ -55,7 +55,7 @@ def test_gcs_heartbeat_lost_holds():
                           wall_clock=lambda: clock[0])
     p = app.params
     app.vehicle.mission._store([home_item(p), waypoint_wall(1, 1.0, 2.0, p)])
-    app.vehicle.gcs_last_heartbeat = 0.0
+    app.vehicle.control.heartbeat(0, 0.0)  # a ground station (system 0) heard at t = 0
     assert app.set_mode(modes.AUTO) is None and app.arm(True, False) is None
     clock[0] = 0.5
     _ticks(app, 0.1)

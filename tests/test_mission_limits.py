@@ -11,13 +11,12 @@ import pytest
 from pymavlink.dialects.v20 import common as ml
 
 from companion.params import Params
-from mavlink_support import Gcs, running_companion
 from mission.items import (CONDITION_DELAY, DO_CHANGE_SPEED, FRAME_GLOBAL_REL_INT, FRAME_MISSION,
                            NAV_DELAY, NAV_LOITER_TIME, MissionError, MissionItem, WallMap, build_plan,
                            change_speed, check_item, check_mission, circle_wall, home_item,
                            waypoint_wall)
 from mission.reference import Pose
-from test_mission_protocol import download, upload
+from test_mission_protocol import download, link, upload  # noqa: F401  (link: the fixture)
 
 P = Params()
 WALL = WallMap.from_params(P)
@@ -94,15 +93,6 @@ def test_mission_longer_than_the_limit_refused_naming_the_first_item_beyond():
     check_mission(items[:4], p, home_item=True)
     with pytest.raises(MissionError):  # and at MISSION_START, from where the robot is
         build_plan(items, Pose(1.0, 1.0, 0.0), p, home_item=True)
-
-
-@pytest.fixture(scope="module")
-def link():
-    with running_companion(Params(mis_timeout_s=0.2, mis_retries=2)) as (app, port):
-        gcs = Gcs(port)
-        gcs.connect()
-        yield app, gcs
-        gcs.close()
 
 
 def _mission(p=P):

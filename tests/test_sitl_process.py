@@ -284,7 +284,7 @@ def test_gcs_failsafe_acts_while_an_idle_companion_holds_time_still(make_compani
     for run_s, fires in ((0.4, False), (0.9, True)):  # each run ends in the safe state: a new one
         app = manual_clock.drive(make_companion(p, speedup=10, wall_clock=manual_clock))
         assert app.arm(True, False) is None and app.idle
-        app.vehicle.gcs_last_heartbeat = manual_clock()  # a ground station was there, then went
+        app.vehicle.control.heartbeat(0, manual_clock())  # a ground station was there, then went
         app.run(duration_s=run_s)
         assert ("gcs" in [f.name for f in app.failsafes.active]) is fires, run_s
         assert app.mode.name == "HOLD" and app.hw.now() == 0.0

@@ -100,6 +100,7 @@ class MissionProtocol:
 
     # --- dispatch ---------------------------------------------------------------------------
     def handle(self, m) -> bool:
+        self._restore()  # before any message can change the mission
         t = m.get_type()
         partner = (m.get_srcSystem(), m.get_srcComponent())
         mt = int(getattr(m, "mission_type", 0))
@@ -239,17 +240,22 @@ class MissionProtocol:
         self.state = STATE_NOT_STARTED if items else STATE_NO_MISSION
         self.on_stored(self.items)
         self.send_current()
-        if self.file is not None and self._restored:
+        if self.file is not None and self._restored:  # not while restoring what it holds
             self.file.save(self.items)
 
     # --- periodic ----------------------------------------------------------------------------
+    def _restore(self) -> None:
+        """The saved mission, once the vehicle is up (the first message or poll)."""
+        if self._restored:
+            return
+        items = self.file.load(lambda its: check_mission(its, self.params(), has_home(its, self.home_item())))
+        if items:
+            self._store(items)
+            self.statustext(6, f"mission restored: {len(items)} items")
+        self._restored = True
+
     def poll(self) -> None:
-        if not self._restored:  # the saved mission, once the vehicle is up
-            self._restored = True
-            items = self.file.load(lambda its: check_mission(its, self.params(), has_home(its, self.home_item())))
-            if items:
-                self._store(items)
-                self.statustext(6, f"mission restored: {len(items)} items")
+        self._restore()
         up = self._up
         if up is None:
             return

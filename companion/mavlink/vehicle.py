@@ -122,11 +122,6 @@ class MavlinkVehicle:
         """Wall time of the last HEARTBEAT of the ground station in control (the failsafe's)."""
         return self.control.last_heartbeat
 
-    @gcs_last_heartbeat.setter
-    def gcs_last_heartbeat(self, t: float) -> None:
-        """As if the station in control (or, with none, some station) had just been heard."""
-        self.control.heartbeat(self.control.owner if self.control.owner is not None else 0, t)
-
     def arm_refusal(self) -> str | None:
         """Pre-arm check of the link (companion/failsafe.py): a commanding ground station."""
         return self.control.arm_refusal(self.requester, self.params.fs_gcs_timeout_s)
