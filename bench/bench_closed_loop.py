@@ -21,7 +21,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from companion.model import RobotModel  # noqa: E402
 from companion.suction import SuctionController  # noqa: E402
-from companion.trajectory import DrivableReference, make_controller  # noqa: E402
+from companion.drivable import DrivableReference  # noqa: E402
+from companion.trajectory import make_controller  # noqa: E402
 from sitl import scenario  # noqa: E402
 from sitl.plant import Plant  # noqa: E402
 from companion.hardware import ideal_estimate  # noqa: E402

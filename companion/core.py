@@ -7,7 +7,7 @@ tracks stop) and the chamber pressure reading, and gives the track and fan comma
 code: the modes and failsafes around it live in the vehicle (companion/app.py), the world
 under it behind the Hardware boundary (companion/hardware.py).
 
-Inside, in data-flow order: the drivable reference (companion/trajectory.py, the heading a
+Inside, in data-flow order: the drivable reference (companion/drivable.py, the heading a
 skid-steered robot can hold on the path), the trajectory controller (FLCT or PID), then the
 suction controller (companion/suction.py) on the commanded traction. A failsafe that asks
 for full suction overrides the fan with ``fan_max_rpm``.
@@ -21,7 +21,8 @@ from common.messages import FanCommand, Reference, StateEstimate, TrackCommand, 
 from companion.model import RobotModel
 from companion.params import Params
 from companion.suction import SuctionController
-from companion.trajectory import DrivableReference, make_controller
+from companion.drivable import DrivableReference
+from companion.trajectory import make_controller
 
 
 @dataclass(slots=True)

@@ -43,7 +43,7 @@ class Hardware(Protocol):
     # - keepalive(): called about every 0.25 s while a lockstep companion holds simulated
     #   time still (companion/scheduler.py), so a simulator does not take it for gone;
     # - vy_is_measured: the estimate's lateral speed is a measurement of the sideslip (a
-    #   simulator's oracle, estimator='oracle'), default False (companion/trajectory.py
+    #   simulator's oracle, estimator='oracle'), default False (companion/drivable.py
     #   DrivableReference);
     # - estimator: the estimator aboard (its health reasons, its parameters' restart check);
     # - a simulator's read_truth (the truth at the last read) and new_events() (plant events

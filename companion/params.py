@@ -96,11 +96,11 @@ COMPANION_SPECS = register((
     param("reference_heading", "drivable", "-", None, None, "control",
        "Heading the controllers are asked to hold. 'drivable': the path's tangent plus the "
        "sideslip a skid-steered robot has on the wall (on arcs the heading at which its centre "
-       "moves along the path, on straights the crab under its weight), companion/trajectory.py. "
+       "moves along the path, on straights the crab under its weight), companion/drivable.py. "
        "'path': the tangent itself, as the paper's eq. 38-39. Ours.", ("drivable", "path")),
     param("sideslip_learning", "auto", "-", None, None, "control",
        "Correct the drivable reference's model s0 from the estimate's lateral speed vy "
-       "(companion/trajectory.py): 'auto' only where vy is measured independently of the "
+       "(companion/drivable.py): 'auto' only where vy is measured independently of the "
        "sideslip model (estimator='oracle' in SITL: no sensor aboard gives it; the EKF's vy "
        "comes from that model), 'on' whenever vy is known, 'off' (the paper). Ours.",
        ("auto", "on", "off")),
@@ -116,6 +116,15 @@ COMPANION_SPECS = register((
        "its slip inversion ignores lateral sliding in a skid turn). 0 = the paper's FLCT."),
     param("twist_int_max", 0.05, "m/s", 0.0, 1.0, "control",
        "Limit of the twist integral's contribution to a track speed target."),
+    param("noise_band", "on", "-", None, None, "control",
+       "Do not chase the position estimate's noise: within ctrl_noise_sigmas of the path the "
+       "lateral error both controllers act on is shrunk (companion/noise_floor.py). 'off': the "
+       "paper. No effect on the truth (sigma 0). Ours.", ("on", "off")),
+    param("ctrl_noise_heading_deg", 0.5, "deg", 0.0, 10.0, "control",
+       "With noise_band on: the heading one sigma of position noise may ask, inside the band. "
+       "Chosen: 0.5 passed 25 of a 40-run slice of the robustness campaign, 0.3 21, 0.8 24."),
+    param("ctrl_noise_sigmas", 3.0, "-", 0.0, 100.0, "control",
+       "Width of that noise band in position sigmas; the full lateral gain returns at twice it."),
     param("yaw_rate_max_rps", 1.0, "rad/s", 0.01, 20.0, "control", "Limit on the desired yaw rate. Chosen."),
     # --- PID baseline (eq. 41-42) -----------------------------------------------------
     param("pid_Tp", 5.05, "rad/s per rad", 0.0, 1000.0, "pid", "PID proportional gain Tp (sprocket rad/s per rad). Chosen by tuning."),

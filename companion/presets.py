@@ -2,7 +2,7 @@
 
     'paper'  the paper's controllers as printed: Table 1 read as printed, the path's own
              heading as reference (eq. 38-39), no twist feedback, no turning pressure floor,
-             no sideslip learning, the set-point Ks dp_min of eq. 36;
+             no sideslip learning, no noise band, the set-point Ks dp_min of eq. 36;
     'ours'   the parameter defaults: the paper's controllers plus every addition below.
 
 Each addition is one parameter; its ``off`` value is the paper's. ``sitl run --preset paper``
@@ -58,6 +58,10 @@ ADDITIONS: tuple[Addition, ...] = (
              "the drivable heading's model sideslip is corrected from the measured lateral speed; "
              "no sensor aboard measures it (the EKF draws it from the same model), so it acts only "
              "on the simulator's oracle", ("flct", "pid"), needs_oracle=True),
+    Addition("noise band", "noise_band", "off",
+             "within a few sigmas of the path the lateral error is shrunk so the position "
+             "estimate's noise costs at most ctrl_noise_heading_deg of heading "
+             "(companion/noise_floor.py); no effect on the truth, where sigma is 0", ("flct", "pid")),
 )
 
 PRESETS: dict[str, dict[str, Any]] = {

@@ -1,6 +1,6 @@
 """The drivable reference's tables built outside the control tick, a piece at a time.
 
-``DrivableReference`` (companion/trajectory.py) tabulates the heading a skid-steered robot
+``DrivableReference`` (companion/drivable.py) tabulates the heading a skid-steered robot
 holds on a circle, one table per (speed, turn rate): 180 fixed-point solutions of the
 sideslip, ~85 ms a table on this machine (0.46 ms an entry), and a crab angle per straight
 (~4 ms). Built all at MISSION_START, 20 circles of different radii froze the 100 Hz loop
@@ -37,7 +37,7 @@ import time
 from collections import deque
 
 from common.angles import wrap_pi
-from companion import trajectory
+from companion import drivable
 
 KIND_ENTRY, KIND_CRAB = "entry", "crab"
 MIN_ENTRY_S = 0.001  # time left that one table entry is attempted in whatever its mean cost
@@ -205,7 +205,7 @@ class TableBuilder:
             return
         n = d.N_TABLE
         k = len(job.raw)
-        if k == 0 and (d._params_key, job.key) in trajectory._TABLES:  # built by another core
+        if k == 0 and (d._params_key, job.key) in drivable._TABLES:  # built by another core
             self._jobs.remove(job)
             self._queued.discard(job.key)
             d._table_for(job.v, job.w)

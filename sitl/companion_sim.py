@@ -37,7 +37,7 @@ class SimHardware:
         self.world = SimWorld(self.plant_params, Pose(x_m, y_m, psi_rad), wire=wire, belief=p)
         self.use_ekf = p.estimator == "ekf"
         #: only the oracle gives the plant's own lateral speed (a measurement of the sideslip);
-        #: the EKF's is drawn from its model (companion/trajectory.py says why it matters)
+        #: the EKF's is drawn from its model (companion/drivable.py says why it matters)
         self.vy_is_measured = p.estimator == "oracle"
         self.health_override: Health | None = None
         self.dp_bias_pa = 0.0

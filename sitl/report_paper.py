@@ -76,7 +76,7 @@ def section_header(defaults: Params, quick: bool) -> list[str]:
         "ey crosses to the other side of the reference. All metrics are measured on the plant's "
         "true state (sitl/metrics.py), whatever the controllers saw. e_psi is measured against "
         "the heading reference the controllers are given: the *drivable* heading (the path's "
-        "tangent plus the robot's sideslip, companion/trajectory.py DrivableReference) with "
+        "tangent plus the robot's sideslip, companion/drivable.py DrivableReference) with "
         "`reference_heading=drivable`, the tangent itself with `path`. The pressure margin is "
         "dp - dp_min(psi) with dp_min of eq. 35 at the worst-case acceleration a_max; fan effort "
         "is the time mean of (fan rpm / max rpm)^3, the fan's power as a share of full power. The "

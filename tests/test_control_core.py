@@ -13,7 +13,8 @@ from companion.core import ControlCore
 from companion.failsafe import FAILSAFES
 from companion.model import RobotModel
 from companion.params import Params
-from companion.trajectory import PID, FLCT, DrivableReference
+from companion.drivable import DrivableReference
+from companion.trajectory import PID, FLCT
 from mission.reference import Line, Pose, ReferenceTrajectory
 from sitl.companion_sim import build_companion
 

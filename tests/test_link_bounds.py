@@ -162,7 +162,7 @@ def test_mission_start_of_500_distinct_circles_answers_at_once(manual_clock):
 def test_tables_built_outside_are_those_built_at_once():
     from companion.model import RobotModel
     from companion.sideslip_tables import TableBuilder
-    from companion.trajectory import DrivableReference
+    from companion.drivable import DrivableReference
     from mission.reference import Arc, Pose, ReferenceTrajectory
     p = Params()
     d = DrivableReference(RobotModel(p))
@@ -179,7 +179,7 @@ def test_circle_reached_before_its_table_is_driven_on_a_stand_in():
     from common.messages import Reference
     from companion.model import RobotModel
     from companion.sideslip_tables import TableBuilder
-    from companion.trajectory import DrivableReference
+    from companion.drivable import DrivableReference
     p = Params()
     d = DrivableReference(RobotModel(p))
     d.pending = TableBuilder(d)

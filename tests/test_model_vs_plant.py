@@ -103,7 +103,7 @@ def test_crab_angle_never_raises_where_grip_is_short(ks, gamma):
 
 
 def test_drivable_reference_crabs_on_a_straight_and_keeps_that_heading_when_stopped():
-    from companion.trajectory import DrivableReference
+    from companion.drivable import DrivableReference
     from mission.reference import Hold, Line, Pose, ReferenceTrajectory
     p = Params()
     m = RobotModel(p)

@@ -9,7 +9,8 @@ from companion.hardware import ideal_estimate
 from companion.model import RobotModel
 from companion.params import Params, spec
 from companion.presets import ADDITIONS, PRESETS, preset_overrides, with_preset
-from companion.trajectory import FLCT, DrivableReference
+from companion.drivable import DrivableReference
+from companion.trajectory import FLCT
 from common.messages import Health, Reference, StateEstimate, TrueState
 from sitl import scenario
 from sitl.cli import main as sitl_main
