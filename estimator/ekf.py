@@ -131,11 +131,13 @@ class Estimator:
         dt = t - self.t_h
         if dt <= 0.0:
             return
-        n = max(1, math.ceil(dt / self.p.ekf_max_dt_s - 1e-9))
+        p, ekf = self.p, self.ekf
+        n = max(1, math.ceil(dt / p.ekf_max_dt_s - 1e-9))
         h = dt / n
-        self.ekf.Q = process_noise(self.p, h, vy_variance(self.p, self.ekf.x[IW]))
+        ekf.Q = process_noise(p, h, vy_variance(p, ekf.x.item(IW)))
+        predict = ekf.predict
         for _ in range(n):
-            self.ekf.predict(h)
+            predict(h)
         self.stats["predict_steps"] += n
         self.t_h = t
 
@@ -173,8 +175,8 @@ class Estimator:
         elif isinstance(m, EncoderMeasurement):
             self.enc.fuse(m)
             x = self.ekf.x
-            self.odo.enc(m.t_s, self.enc.speed(m) / self.enc.track_ratio(x), x[IPSI],
-                         x[IVY] + self.ss.vy(x[IPSI], x[IV], x[IW]))
+            psi, v, w, _, vy = x[IPSI:IVY + 1].tolist()  # Python floats, the same values
+            self.odo.enc(m.t_s, self.enc.speed(m) / self.enc.track_ratio(x), psi, vy + self.ss.vy(psi, v, w))
         elif isinstance(m, UwbMeasurement):
             outcome, r = self.uwb.fuse(m)
             if outcome == "fused":

@@ -20,6 +20,9 @@ Measured with ``.venv/bin/python bench/bench_ekf.py --filterpy`` (timeit, best o
 on a P after 2 s of fusion; filterpy's call with the same gate computed before it):
   2-D UWB position update      ours 24-28 us, filterpy 60-63 us
   scalar IMU-yaw update        ours 19-21 us, filterpy 40-44 us (wrapped residual)
+(ours before the updates below were written with ndarray.dot and broadcast products, the
+same numbers to the bit: since then, timeit on the same P, scalar 20 -> 14 us, 2-D 27 -> 17
+us; replays of recorded runs show x, P and every estimate unchanged to the bit.)
 There are three scalar updates per 100 Hz IMU sample and one per 50 Hz encoder sample:
 with every update routed through filterpy's (same gates), a replay of nine recorded runs
 (15 500 ticks, the paper scenarios among them) took 12.8 s against 10.5 s, and its
@@ -32,7 +35,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from common.angles import wrap_pi
-from estimator.process import IPSI, NX, f_state, jacobian_f
+from estimator.process import IPSI, NX, predict_state
 from estimator.sideslip import SideslipModel
 
 _E = np.eye(NX)
@@ -51,44 +54,60 @@ class UnicycleEKF(ExtendedKalmanFilter):
         self.ss = ss
 
     def predict_x(self, u: float = 0.0) -> None:
-        """u is the step dt. Sets F at the prior state, then moves x through f."""
-        self.F = jacobian_f(self.x, u, self.vy_tau_s, self.slip_tau_s, self.ss, self.yb_tau_s)
-        self.x = f_state(self.x, u, self.vy_tau_s, self.slip_tau_s, self.ss, self.yb_tau_s)
-        self.x[IPSI] = wrap_pi(self.x[IPSI])
+        """u is the step dt. Sets F at the prior state, then moves x through f (one pass:
+        estimator/process.py predict_state, the same numbers as jacobian_f and f_state)."""
+        x, self.F = predict_state(self.x, u, self.vy_tau_s, self.slip_tau_s, self.ss, self.yb_tau_s)
+        x[IPSI] = wrap_pi(x.item(IPSI))
+        self.x = x
 
+    # The updates below are the same operations as written out with ``@`` and np.outer, in
+    # the same order (bit for bit: tests/test_ekf_speed_equivalence.py), with ndarray.dot for
+    # ``@`` (numpy 2's matmul costs ~1.4 us a call on these 9x9 / 9 arrays, dot ~0.7 us: the
+    # same BLAS call) and a broadcast product for np.outer (~2.2 us, the Python wrapper).
+    # Measured (timeit, the same P, the gyro row): fuse_scalar 20 -> 14 us, 3.5 calls a tick.
     def fuse_scalar(self, h: np.ndarray, innov: float, r: float, gate: float) -> tuple[bool, float]:
         """Fuse one scalar measurement with row h, innovation z - h(x), variance r.
         Returns (accepted, normalised squared innovation)."""
         P = self.P
-        pht = P @ h
-        s = float(h @ pht) + r
+        pht = P.dot(h)
+        s = float(h.dot(pht)) + r
         d2 = innov * innov / s
         if d2 > gate:
             return False, d2
         k = pht / s
-        ikh = _E - np.outer(k, h)
-        self.P = ikh @ P @ ikh.T + r * np.outer(k, k)
-        self.P = 0.5 * (self.P + self.P.T)
-        self.x = self.x + k * innov
-        self.x[IPSI] = wrap_pi(self.x[IPSI])
+        ikh = _E - k[:, None] * h
+        A = ikh.dot(P).dot(ikh.T)
+        kk = k[:, None] * k
+        kk *= r
+        A += kk
+        P = A + A.T
+        P *= 0.5
+        self.P = P
+        x = self.x + k * innov
+        x[IPSI] = wrap_pi(x.item(IPSI))  # on a Python float: the same value, 3x cheaper
+        self.x = x
         return True, d2
 
     def fuse_vector(self, H: np.ndarray, innov: np.ndarray, R: np.ndarray, gate: float) -> tuple[bool, float]:
         """Fuse a 2-D measurement (Joseph form). Returns (accepted, Mahalanobis d^2)."""
         P = self.P
-        pht = P @ H.T
-        S = H @ pht + R
-        a, b, c, d = S[0, 0], S[0, 1], S[1, 0], S[1, 1]
+        pht = P.dot(H.T)
+        S = H.dot(pht) + R
+        a, b, c, d = S.ravel().tolist()
         det = a * d - b * c
         Si = np.array([[d, -b], [-c, a]]) / det
-        d2 = float(innov @ Si @ innov)
+        d2 = float(innov.dot(Si).dot(innov))
         if d2 > gate:
             return False, d2
-        K = pht @ Si
-        ikh = _E - K @ H
-        self.P = ikh @ P @ ikh.T + K @ R @ K.T
-        self.P = 0.5 * (self.P + self.P.T)
-        self.x = self.x + K @ innov
-        self.x[IPSI] = wrap_pi(self.x[IPSI])
+        K = pht.dot(Si)
+        ikh = _E - K.dot(H)
+        A = ikh.dot(P).dot(ikh.T)
+        A += K.dot(R).dot(K.T)
+        P = A + A.T
+        P *= 0.5
+        self.P = P
+        x = self.x + K.dot(innov)
+        x[IPSI] = wrap_pi(x.item(IPSI))
+        self.x = x
         self.y, self.S, self.SI, self.K = innov, S, Si, K
         return True, d2

@@ -59,7 +59,7 @@ class GyroCheck:
         if self._t is None:
             self._t = t
             return
-        self._int += (rate - self.ekf.x[IB]) * (t - self._t)
+        self._int += (rate - self.ekf.x.item(IB)) * (t - self._t)  # .item: a Python float, same value
         self._t = t
         e = wrap_pi(psi_a - self._int - self._e0)
         na = p.ekf_gyro_check_avg
@@ -145,7 +145,7 @@ class GyroFailCheck:
         if self._t is not None and t <= self._t:
             return None  # out of order: the integration runs forward only
         if self._t is not None:
-            self._int += (self._rate - self.ekf.x[IB]) * (t - self._t)
+            self._int += (self._rate - self.ekf.x.item(IB)) * (t - self._t)
         self._t, self._rate = t, rate
         if not self.usable:
             return None
@@ -161,7 +161,7 @@ class GyroFailCheck:
 
     def _judge(self, t: float, ra: float) -> str | None:
         p, win = self.p, self.win
-        win.append(_GyroSample(t, self._int, self._psi_u, ra, float(self.ekf.x[IB])))
+        win.append(_GyroSample(t, self._int, self._psi_u, ra, self.ekf.x.item(IB)))
         if len(win) < win.maxlen:
             return None
         old = win[0]

@@ -22,8 +22,8 @@ import numpy as np
 
 from common.messages import EncoderMeasurement, ImuMeasurement
 from estimator.aid_sources.encoders import EncoderAiding
-from estimator.process import (IB, IPSI, IS, IV, IW, IX, IY, NX, advance_pose, jacobian_f,
-                               process_noise, slow_state_noise)
+from estimator.process import (IPSI, IS, IV, IW, IX, IY, NX, advance_pose, output_jacobian,
+                               predict_state, process_noise, slow_state_noise)
 from estimator.sideslip import SideslipModel
 
 
@@ -35,28 +35,44 @@ def carry_state(x: np.ndarray, t_h: float, t_end: float, records: Iterable[tuple
     buffered records (time-ordered) up to t_end. use_gyro False (the gyro is out): the yaw
     rate stays the filter's; so it does for a gyro sample further than gyro_gate from the
     filter's yaw rate (a gyro failing: the gross check needs a few samples to say so, and the
-    output must not turn by them meanwhile)."""
-    X, Y, psi, v, w, b, dvy = (float(a) for a in x[:IS])
+    output must not turn by them meanwhile).
+
+    The loop runs over the ~20 buffered records of every tick: process.advance_pose is
+    written out in it, the lookups bound once, and the lateral speed evaluated only when the
+    pose is advanced (records sharing a time stamp changed v or w: one sideslip evaluation
+    instead of one per record; psi does not change between them, so the same numbers)."""
+    X, Y, psi, v, w, b, dvy = x[:IS].tolist()
     w_h = w
     slip = 1.0 + slip_mean + float(x[IS])
     t = t_h
-    vy = dvy + ss.vy(psi, v, w)
+    ss_vy, speed, slip_sin = ss.vy, enc.speed, enc.slip_sin
+    cos, sin = math.cos, math.sin
+    vy = dvy + ss_vy(psi, v, w)
+    stale = False  # v or w changed since vy was evaluated
     for t_m, _, m in records:
         if t_m > t_end:
             break
         dt = t_m - t
-        if dt > 0.0:
-            X, Y, psi = advance_pose(X, Y, psi, v, vy, w, dt)
+        if dt > 0.0:  # advance_pose
+            if stale:
+                vy = dvy + ss_vy(psi, v, w)
+                stale = False
+            pm = psi + 0.5 * w * dt
+            c, s = cos(pm), sin(pm)
+            X, Y, psi = X + (v * c - vy * s) * dt, Y + (v * s + vy * c) * dt, psi + w * dt
             t = t_m
-        if type(m) is ImuMeasurement:
+        kind = type(m)
+        if kind is ImuMeasurement:
             if not use_gyro or abs(m.yaw_rate_rps - b - w_h) > gyro_gate:
                 continue
             w = m.yaw_rate_rps - b
-        elif type(m) is EncoderMeasurement:
-            v = enc.speed(m) / (slip + enc.slip_sin * math.sin(psi))
+        elif kind is EncoderMeasurement:
+            v = speed(m) / (slip + slip_sin * sin(psi))
         else:
             continue
-        vy = dvy + ss.vy(psi, v, w)
+        stale = True
+    if stale:
+        vy = dvy + ss_vy(psi, v, w)
     dt = t_end - t
     if dt > 0.0:
         X, Y, psi = advance_pose(X, Y, psi, v, vy, w, dt)
@@ -72,21 +88,12 @@ def output_covariance(p: Any, x: np.ndarray, P: np.ndarray, ss: SideslipModel, k
     its along-track error with the slip error and the encoder noise; vy and the position
     noise evolve as in the filter. use_gyro False (the gyro is out): the filter's own
     prediction over the lag."""
-    F = jacobian_f(x, lag, p.ekf_vy_tau_s, p.ekf_slip_tau_s, ss, p.ekf_yaw_bias_tau_s)
     if not use_gyro:
-        P = F @ P @ F.T + process_noise(p, lag, vy_var)
+        F = predict_state(x, lag, p.ekf_vy_tau_s, p.ekf_slip_tau_s, ss, p.ekf_yaw_bias_tau_s, with_f=False)[1]
+        P = F.dot(P).dot(F.T) + process_noise(p, lag, vy_var)
         return 0.5 * (P + P.T)
-    v = x[IV]
-    for row in (IX, IY):
-        F[row, IB] = -F[row, IW]
-        F[row, IW] = 0.0
-        F[row, IS] = -F[row, IV] * v / k
-        F[row, IV] = 0.0
-    F[IPSI, IW], F[IPSI, IB] = 0.0, -lag
-    F[IW, :] = 0.0  # w, v: the last samples, not the filter's
-    F[IV, :] = 0.0
-    F[IV, IS] = -v / k
-    F[IW, IB] = -1.0
+    F = output_jacobian(x, lag, k, p.ekf_vy_tau_s, p.ekf_slip_tau_s, ss, p.ekf_yaw_bias_tau_s)
+    v = x.item(IV)
     Q = np.zeros((NX, NX))
     t_imu, t_enc = 1.0 / p.imu_rate_hz, 1.0 / p.enc_rate_hz
     rv = p.ekf_enc_sigma_mps ** 2 + (p.ekf_enc_slip_frac * v) ** 2
@@ -95,5 +102,8 @@ def output_covariance(p: Any, x: np.ndarray, P: np.ndarray, ss: SideslipModel, k
     Q[IW, IW] = p.ekf_gyro_sigma_rps ** 2
     Q[IV, IV] = rv
     slow_state_noise(Q, p, lag, vy_var)
-    P = F @ P @ F.T + Q
-    return 0.5 * (P + P.T)
+    P = F.dot(P).dot(F.T)  # ndarray.dot: the same BLAS call as @, half its overhead
+    P += Q
+    A = P + P.T
+    A *= 0.5
+    return A

@@ -52,6 +52,7 @@ from estimator.sideslip import SideslipModel
 NX = 9
 IX, IY, IPSI, IV, IW, IB, IVY, IS, IYB = range(NX)
 _TWO_PI = 2.0 * math.pi
+_EYE = np.eye(NX)
 
 
 def advance_pose(X: float, Y: float, psi: float, v: float, vy: float, w: float,
@@ -84,26 +85,85 @@ def f_state(x: np.ndarray, dt: float, vy_tau_s: float = 10.0, slip_tau_s: float 
 def jacobian_f(x: np.ndarray, dt: float, vy_tau_s: float = 10.0, slip_tau_s: float = 5.0,
                ss: SideslipModel | None = None, yb_tau_s: float = 60.0) -> np.ndarray:
     """F = df/dx at x."""
-    psi, v, w, vy = x[IPSI], x[IV], x[IW], x[IVY]
-    if ss is not None:
-        vy = vy + ss.vy(psi, v, w)
+    return predict_state(x, dt, vy_tau_s, slip_tau_s, ss, yb_tau_s, with_f=False)[1]
+
+
+def _pose_rows(psi: float, v: float, w: float, vy: float, dt: float,
+               ss: SideslipModel | None) -> tuple[float, float, float, float]:
+    """(dX', dY') over dt and the X', Y' rows of F (d/d psi, v, w, vy), as Python floats;
+    vy the total lateral speed (state + model) at (psi, v, w)."""
     pm = psi + 0.5 * w * dt
     c, s = math.cos(pm), math.sin(pm)
-    dxp = -(v * s + vy * c) * dt  # dX'/dpsi_m
-    dyp = (v * c - vy * s) * dt  # dY'/dpsi_m
-    F = np.eye(NX)
-    F[IX, IPSI], F[IX, IV], F[IX, IW], F[IX, IVY] = dxp, dt * c, dxp * 0.5 * dt, -dt * s
-    F[IY, IPSI], F[IY, IV], F[IY, IW], F[IY, IVY] = dyp, dt * s, dyp * 0.5 * dt, dt * c
-    F[IPSI, IW] = dt
-    F[IVY, IVY] = math.exp(-dt / vy_tau_s)
-    F[IS, IS] = math.exp(-dt / slip_tau_s)
-    F[IYB, IYB] = math.exp(-dt / yb_tau_s)
+    vc_s = v * c - vy * s
+    vs_c = v * s + vy * c
+    dxp = -vs_c * dt  # dX'/dpsi_m
+    dyp = vc_s * dt  # dY'/dpsi_m
+    x_psi, x_v, x_w, x_vy = dxp, dt * c, dxp * 0.5 * dt, -dt * s
+    y_psi, y_v, y_w, y_vy = dyp, dt * s, dyp * 0.5 * dt, dt * c
     if ss is not None and ss.c != 0.0:
         g_psi, g_v, g_w = ss.grad(psi, v, w)
-        for row, k in ((IX, -dt * s), (IY, dt * c)):
-            F[row, IPSI] += k * g_psi
-            F[row, IV] += k * g_v
-            F[row, IW] += k * g_w
+        k = -dt * s
+        x_psi, x_v, x_w = x_psi + k * g_psi, x_v + k * g_v, x_w + k * g_w
+        k = dt * c
+        y_psi, y_v, y_w = y_psi + k * g_psi, y_v + k * g_v, y_w + k * g_w
+    return vc_s * dt, vs_c * dt, (x_psi, x_v, x_w, x_vy), (y_psi, y_v, y_w, y_vy)
+
+
+def predict_state(x: np.ndarray, dt: float, vy_tau_s: float = 10.0, slip_tau_s: float = 5.0,
+                  ss: SideslipModel | None = None, yb_tau_s: float = 60.0,
+                  with_f: bool = True) -> tuple[np.ndarray | None, np.ndarray]:
+    """(f(x, dt), F at x) in one pass, the same numbers as ``f_state`` and the Jacobian
+    (with_f False: (None, F)). One sideslip evaluation and one cos/sin for both, F from a
+    copy of the identity (np.eye costs 1.4 us, a copy 0.3 us), the scalars as Python floats
+    (cheaper arithmetic than numpy's, the same values): 9 us -> 4 us for the pair."""
+    psi, v, w, _, vy, s_, yb = x[IPSI:].tolist()
+    vy_m = vy + ss.vy(psi, v, w) if ss is not None else vy
+    dX, dY, rx, ry = _pose_rows(psi, v, w, vy_m, dt, ss)
+    e_vy, e_s, e_yb = math.exp(-dt / vy_tau_s), math.exp(-dt / slip_tau_s), math.exp(-dt / yb_tau_s)
+    F = _EYE.copy()
+    F[IX, IPSI], F[IX, IV], F[IX, IW], F[IX, IVY] = rx
+    F[IY, IPSI], F[IY, IV], F[IY, IW], F[IY, IVY] = ry
+    F[IPSI, IW] = dt
+    F[IVY, IVY] = e_vy
+    F[IS, IS] = e_s
+    F[IYB, IYB] = e_yb
+    if not with_f:
+        return None, F
+    out = x.copy()
+    out[IX] += dX
+    out[IY] += dY
+    out[IPSI] = psi + w * dt
+    out[IVY] = vy * e_vy
+    out[IS] = s_ * e_s
+    out[IYB] = yb * e_yb
+    return out, F
+
+
+# The output predictor's Jacobian (estimator/output.py): the filter's F over the lag with the
+# rates taken from the samples (w = gyro - b, v = encoders / (1 + slip)); the rows of w and v
+# are the samples' dependence on b and slip. Set here from a template with the fixed entries.
+_OUT_F = np.eye(NX)
+_OUT_F[IW, IW] = _OUT_F[IV, IV] = 0.0
+_OUT_F[IW, IB] = -1.0
+
+
+def output_jacobian(x: np.ndarray, lag: float, k: float, vy_tau_s: float, slip_tau_s: float,
+                    ss: SideslipModel | None, yb_tau_s: float) -> np.ndarray:
+    """F of the output predictor's state ``lag`` after the horizon x; k the track ratio at
+    x. The same numbers as the filter's F (predict_state) edited entry by entry (w, v
+    columns moved to b and slip, their rows replaced), in one pass: 8.7 -> 4.5 us."""
+    psi, v, w, _, vy = x[IPSI:IVY + 1].tolist()
+    if ss is not None:
+        vy = vy + ss.vy(psi, v, w)
+    _, _, (x_psi, x_v, x_w, x_vy), (y_psi, y_v, y_w, y_vy) = _pose_rows(psi, v, w, vy, lag, ss)
+    F = _OUT_F.copy()
+    F[IX, IPSI], F[IX, IB], F[IX, IVY], F[IX, IS] = x_psi, -x_w, x_vy, -x_v * v / k
+    F[IY, IPSI], F[IY, IB], F[IY, IVY], F[IY, IS] = y_psi, -y_w, y_vy, -y_v * v / k
+    F[IPSI, IB] = -lag
+    F[IV, IS] = -v / k
+    F[IVY, IVY] = math.exp(-lag / vy_tau_s)
+    F[IS, IS] = math.exp(-lag / slip_tau_s)
+    F[IYB, IYB] = math.exp(-lag / yb_tau_s)
     return F
 
 

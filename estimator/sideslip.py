@@ -25,6 +25,7 @@ class SideslipModel:
         self.m, self.l, self.mu_t, self.ap = p.m, p.l, p.mu_t, p.Ap
         self.reg = p.s0_reg_rps
         self.lim = 0.5 * p.l
+        self.glim = gain * self.lim  # the clamp on s0 (vy is evaluated ~20 times a tick)
         self.c = 0.0  # gain l / (2 mu_t F_N); 0 = off
 
     def set_pressure(self, dp_pa: float) -> None:
@@ -32,10 +33,11 @@ class SideslipModel:
         self.c = self.gain * self.l / (2.0 * self.mu_t * fn) if fn > 0.0 and self.gain != 0.0 else 0.0
 
     def vy(self, psi: float, v: float, w: float) -> float:
-        if self.c == 0.0:
+        c = self.c
+        if c == 0.0:
             return 0.0
-        s0 = -(self.gcg * math.cos(psi) + self.m * v * w) * self.c * math.tanh(w / self.reg)
-        lim = self.gain * self.lim
+        s0 = -(self.gcg * math.cos(psi) + self.m * v * w) * c * math.tanh(w / self.reg)
+        lim = self.glim
         s0 = lim if s0 > lim else -lim if s0 < -lim else s0
         return s0 * w
 

@@ -133,6 +133,7 @@ class SensorSuite:
         self.gyro_bias_rps = p.imu_gyro_bias0_sigma_rps * ri.standard_normal()
         self.yaw_error_rad = p.imu_yaw_bias_sigma_rad * ri.standard_normal()
         self._acc_bias = p.imu_acc_bias_sigma_mps2 * ri.standard_normal(3)
+        self._acc_bias_f = self._acc_bias.tolist()
         self._t_imu_prev: float | None = None
         # encoders: sprocket angles with a random quantisation phase
         re = self._r_enc
@@ -143,12 +144,28 @@ class SensorSuite:
         self._baro_last: float | None = None
 
     # --- faults -------------------------------------------------------------------------
+    @property
+    def faults(self) -> tuple[Fault, ...]:
+        return self._faults
+
+    @faults.setter
+    def faults(self, faults: Iterable[Fault]) -> None:
+        # indexed by kind once (each sample asks a kind's faults: 0.9 us a question with a
+        # generator over all of them, 0.1 us with the index); values (position in faults,
+        # fault), in order
+        self._faults = tuple(faults)
+        self._by_kind: dict[str, tuple[tuple[int, Fault], ...]] = {
+            k: tuple((i, f) for i, f in enumerate(self._faults) if f.kind == k) for k in FAULT_KINDS}
+
     def inject(self, fault: Fault) -> None:
         """Schedule one more fault (fault injection in a running world, for tests)."""
         self.faults += (fault,)
 
     def _fault(self, kind: str, t: float) -> bool:
-        return any(f.kind == kind and f.active(t) for f in self.faults)
+        for _, f in self._by_kind[kind]:
+            if f.t_s <= t < f.t_s + f.duration_s:  # Fault.active
+                return True
+        return False
 
     def _push(self, avail: float, rec: Any) -> None:
         heapq.heappush(self._queue, (avail, self._seq, rec))
@@ -182,9 +199,11 @@ class SensorSuite:
         p, r = self.p, self._r_uwb
         period = self._c_uwb.period
         # draw everything first so the stream does not depend on which branch is taken
-        u_drop, u_out, u_spell, u_lat = r.random(4)
-        n = r.standard_normal(4)
-        mag_u, ang = r.random(2)
+        # as Python floats (the same values; numpy scalars make the arithmetic and round()
+        # below 2-10x slower)
+        u_drop, u_out, u_spell, u_lat = r.random(4).tolist()
+        n = r.standard_normal(4).tolist()
+        mag_u, ang = r.random(2).tolist()
         spell_len = r.exponential(p.uwb_blackout_mean_s) if p.uwb_blackout_mean_s > 0 else 0.0
         if t >= self._uwb_spell_end and p.uwb_blackout_rate_hz > 0.0 and \
                 u_spell < 1.0 - math.exp(-p.uwb_blackout_rate_hz * period):
@@ -198,8 +217,8 @@ class SensorSuite:
             m = p.uwb_outlier_m * (1.0 + mag_u)
             x += m * math.cos(2 * math.pi * ang)
             y += m * math.sin(2 * math.pi * ang)
-        for i, f in enumerate(self.faults):
-            if f.kind == "uwb_outlier_burst" and f.active(t):
+        for i, f in self._by_kind["uwb_outlier_burst"]:
+            if f.active(t):
                 if i not in self._burst_dir:
                     self._burst_dir[i] = 2 * math.pi * ang
                 x += f.value * math.cos(self._burst_dir[i])
@@ -217,7 +236,7 @@ class SensorSuite:
 
     def _sample_imu(self, tr: Any, t: float) -> None:
         p, r = self.p, self._r_imu
-        n = r.standard_normal(7)
+        n = r.standard_normal(7).tolist()  # Python floats, as in _sample_uwb
         u_drop = r.random()
         # slow errors evolve whether or not the sample is delivered
         dt = 0.0 if self._t_imu_prev is None else t - self._t_imu_prev
@@ -227,8 +246,8 @@ class SensorSuite:
             a = math.exp(-dt / p.imu_yaw_bias_tau_s)
             self.yaw_error_rad = a * self.yaw_error_rad + \
                 p.imu_yaw_bias_sigma_rad * math.sqrt(max(0.0, 1.0 - a * a)) * n[1]
-        for i, f in enumerate(self.faults):
-            if f.kind == "gyro_bias_step" and t >= f.t_s and i not in self._steps_done:
+        for i, f in self._by_kind["gyro_bias_step"]:
+            if t >= f.t_s and i not in self._steps_done:
                 self._steps_done.add(i)
                 self.gyro_bias_rps += f.value
         if u_drop < p.imu_dropout_prob or self._fault("imu_blackout", t):
@@ -243,7 +262,7 @@ class SensorSuite:
         else:
             fx, fy = tr.ax_mps2, tr.ay_mps2
             fz = getattr(tr, "az_mps2", -self._sg)
-        b, sa, q = self._acc_bias, p.imu_acc_sigma_mps2, p.imu_acc_quant_mps2
+        b, sa, q = self._acc_bias_f, p.imu_acc_sigma_mps2, p.imu_acc_quant_mps2
         rec = ImuMeasurement(t, yaw, rate, _quant(fx + b[0] + sa * n[4], q),
                              _quant(fy + b[1] + sa * n[5], q), _quant(fz + b[2] + sa * n[6], q))
         self._push(t + p.imu_latency_s, rec)

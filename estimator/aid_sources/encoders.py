@@ -28,24 +28,26 @@ class EncoderAiding:
         self.p, self.ekf, self.stats = p, ekf, stats
         self.last_t = t0
         self.slip_sin = p.ekf_slip_sin * math.cos(math.radians(p.gamma_deg))
+        self._k_speed = p.ekf_enc_scale * p.r * 0.5  # the same product, evaluated once
+        self._ratio0 = 1.0 + p.ekf_slip_mean
 
     def speed(self, m: EncoderMeasurement) -> float:
         """The track speed the encoders report (calibrated by ekf_enc_scale)."""
-        return self.p.ekf_enc_scale * self.p.r * 0.5 * (m.omega1_rps + m.omega2_rps)
+        return self._k_speed * (m.omega1_rps + m.omega2_rps)
 
     def track_ratio(self, x: np.ndarray) -> float:
         """Track speed / ground speed, 1 + i: the slip prior at the heading plus the state."""
-        return 1.0 + self.p.ekf_slip_mean + self.slip_sin * math.sin(x[IPSI]) + x[IS]
+        return self._ratio0 + self.slip_sin * math.sin(x[IPSI]) + x[IS]
 
     def fuse(self, m: EncoderMeasurement) -> None:
         p, ekf = self.p, self.ekf
         self.last_t = max(self.last_t, m.t_s)
         z = self.speed(m)
         x = ekf.x
-        k, v = self.track_ratio(x), x[IV]
+        k, v = self.track_ratio(x), x.item(IV)
         h = np.zeros(NX)
         h[IV], h[IS] = k, v
-        h[IPSI] = v * self.slip_sin * math.cos(x[IPSI])
+        h[IPSI] = v * self.slip_sin * math.cos(x.item(IPSI))
         r = (p.ekf_enc_scale * p.ekf_enc_sigma_mps) ** 2 + (p.ekf_enc_slip_frac * z) ** 2
         ekf.fuse_scalar(h, z - k * v, r, math.inf)
         self.stats["enc_fused"] += 1

@@ -22,7 +22,7 @@ import numpy as np
 from common.messages import ImuMeasurement
 from estimator.filter import UnicycleEKF
 from common.angles import wrap_pi
-from estimator.process import IPSI, IV, IVY, IW, NX
+from estimator.process import IPSI, IVY, NX
 from estimator.sideslip import SideslipModel
 
 _H_PSI = np.eye(NX)[IPSI].copy()
@@ -56,8 +56,10 @@ class GravityHeading:
         if not self.usable:
             st["acc_skipped"] += 1
             return None
-        v, w = ekf.x[IV], ekf.x[IW]
-        vy = ekf.x[IVY] + self.ss.vy(ekf.x[IPSI], v, w)
+        # the state's scalars as Python floats (the same values, cheaper arithmetic than
+        # numpy scalars)
+        psi, v, w, _, dvy = ekf.x[IPSI:IVY + 1].tolist()
+        vy = dvy + self.ss.vy(psi, v, w)
         fx, fy = m.accel_x_mps2 + vy * w, m.accel_y_mps2 - v * w
         gc = abs(self.gc)
         dev = math.hypot(fx, fy) - gc
@@ -70,7 +72,7 @@ class GravityHeading:
             return None
         psi_a = math.atan2(fx, fy) if self.gc > 0 else math.atan2(-fx, -fy)
         ra = (p.ekf_acc_sigma_mps2 ** 2 + p.ekf_acc_dist_gain * self.dev2) / (gc * gc)
-        ok, d2 = ekf.fuse_scalar(_H_PSI, wrap_pi(psi_a - ekf.x[IPSI]), ra, p.ekf_acc_gate_chi2)
+        ok, d2 = ekf.fuse_scalar(_H_PSI, wrap_pi(psi_a - psi), ra, p.ekf_acc_gate_chi2)
         st["acc_fused" if ok else "acc_rejected"] += 1
         self.nis += self.nis_alpha * (min(d2, 100.0) - self.nis)
         return psi_a, ra

@@ -36,9 +36,11 @@ class ImuAiding:
         p, ekf, st = self.p, self.ekf, self.stats
         self.last_t = max(self.last_t, m.t_s)
         if use_gyro:
-            ekf.fuse_scalar(_H_GYRO, m.yaw_rate_rps - ekf.x[IW] - ekf.x[IB], p.ekf_gyro_sigma_rps ** 2, math.inf)
+            x = ekf.x
+            ekf.fuse_scalar(_H_GYRO, m.yaw_rate_rps - x.item(IW) - x.item(IB), p.ekf_gyro_sigma_rps ** 2, math.inf)
             st["gyro_fused"] += 1
         if m.yaw_rad == m.yaw_rad:
-            ok, _ = ekf.fuse_scalar(_H_YAW, wrap_pi(m.yaw_rad - ekf.x[IPSI] - ekf.x[IYB]),
+            x = ekf.x  # the state's scalars as Python floats (.item: the same values, cheaper arithmetic)
+            ok, _ = ekf.fuse_scalar(_H_YAW, wrap_pi(m.yaw_rad - x.item(IPSI) - x.item(IYB)),
                                     p.ekf_yaw_sigma_rad ** 2, p.ekf_yaw_gate_chi2)
             st["yaw_fused" if ok else "yaw_rejected"] += 1
