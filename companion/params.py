@@ -127,11 +127,11 @@ COMPANION_SPECS = register((
        "Width of that noise band in position sigmas; the full lateral gain returns at twice it."),
     param("yaw_rate_max_rps", 1.0, "rad/s", 0.01, 20.0, "control", "Limit on the desired yaw rate. Chosen."),
     # --- PID baseline (eq. 41-42) -----------------------------------------------------
-    param("pid_Tp", 5.05, "rad/s per rad", 0.0, 1000.0, "pid", "PID proportional gain Tp (sprocket rad/s per rad). Chosen by tuning."),
-    param("pid_Ti", 123.4, "s", 0.01, 1e4, "pid", "PID integral time Ti. Chosen by tuning."),
-    param("pid_Td", 0.284, "s", 0.0, 100.0, "pid", "PID derivative time Td. Chosen by tuning."),
-    param("pid_k_ey", 13.6, "1/s", 0.0, 100.0, "pid", "Cross-track term k_ey in e_delta = e_psi + atan(k_ey ey / v). Chosen by tuning."),
-    param("pid_k_ex", 46.0, "rad/s per m", 0.0, 1000.0, "pid", "Along-track term k_ex of the sprocket speed. Chosen by tuning."),
+    param("pid_Tp", 21.8581, "rad/s per rad", 0.0, 1000.0, "pid", "PID proportional gain Tp (sprocket rad/s per rad). Chosen by tuning on the EKF (sitl/tuning.py)."),
+    param("pid_Ti", 2.0195, "s", 0.01, 1e4, "pid", "PID integral time Ti. Chosen by tuning on the EKF."),
+    param("pid_Td", 0.012, "s", 0.0, 100.0, "pid", "PID derivative time Td. Chosen by tuning on the EKF."),
+    param("pid_k_ey", 0.8678, "1/s", 0.0, 100.0, "pid", "Cross-track term k_ey in e_delta = e_psi + atan(k_ey ey / v). Chosen by tuning on the EKF."),
+    param("pid_k_ex", 1.0887, "rad/s per m", 0.0, 1000.0, "pid", "Along-track term k_ex of the sprocket speed. Chosen by tuning on the EKF."),
     # --- negative-pressure controller (eq. 36-37) -----------------------------------
     param("fan_Kpf", 2.0, "rpm/Pa", 0.0, 1000.0, "pressure", "Fan PID proportional gain. Chosen by tuning."),
     param("fan_Kif", 8.0, "rpm/(Pa s)", 0.0, 1e4, "pressure", "Fan PID integral gain. Chosen by tuning."),

@@ -2,7 +2,11 @@
 base's own best gains for the report's comparison (sitl/report_rules.py).
 
     sitl tune flct --rules printed --samples 60 --seed 7 [--write]
-    sitl tune pid --samples 200 --seed 8
+    sitl tune pid --estimator ekf --samples 60 --seed 8
+
+The shipped PID gains are that search's second best: on the default sensors, as the
+controllers fly aboard; its best slid on heading_down, which the search does not fly; the
+second slides in none of the 21 shipped scenarios (on the EKF and on the truth).
 
 Objective (lower is better), summed over paper_straight, paper_circle, exp_straight_006 and
 exp_curve_004 with the controller on the ideal estimate (estimator=truth) at the defaults

@@ -139,11 +139,14 @@ def test_gauge_freeze_is_detected_and_the_run_completes(monkeypatch):
 
 # --- closed loop on the estimate ------------------------------------------------------------
 @pytest.mark.slow
-def test_flct_on_the_estimate_tracks_the_line_within_2_cm_and_beats_pid():
+def test_flct_and_pid_on_the_estimate_settle_on_the_line():
+    """Both settle on the EKF. The PID, tuned on the EKF (sitl/tuning.py), has the lower
+    tail (0.72 mm against FLCT's 2.41 mm, measured); FLCT settles about as soon (13.5 s
+    against 14.0 s), so neither is asserted to beat the other."""
     flct, pid = run_cached("paper_straight"), run_cached("paper_straight", "pid")
-    assert flct["lateral_rms_tail_m"] <= 0.02
+    assert flct["lateral_rms_tail_m"] <= 0.02 and pid["lateral_rms_tail_m"] <= 0.02
+    assert flct["converged"] and pid["converged"] and not pid["slid"]
     assert flct["est_position_rmse_m"] <= 0.025 and flct["est_heading_rmse_deg"] <= 1.0
-    assert flct["lateral_rms_tail_m"] < pid["lateral_rms_tail_m"]
 
 
 @pytest.mark.slow

@@ -49,8 +49,8 @@ def test_continuous_and_never_steeper_than_the_law():
 @pytest.mark.parametrize("controller", ["flct", "pid"])
 def test_on_the_ekf_the_circle_holds_heading(controller):
     """Closed loop on the default sensors: with the band FLCT settles on the paper circle
-    within 1 cm / 1 deg (heading tail 0.41 deg measured; 2.8 deg without it); the PID,
-    whose cross-track slope is k_ey / v = 136 rad/m, no longer slides."""
+    within 1 cm / 1 deg (heading tail 0.41 deg measured; 2.8 deg without it); the PID
+    does not slide."""
     scn = scenario.load("paper_circle")
     p = scn.make_params().replace(controller=controller)
     m = run(scn, p, keep_series=False).metrics
