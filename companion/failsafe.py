@@ -12,7 +12,8 @@ anyone's. The actions and persistences are robot configuration, read-only over M
 
 Arming checks (``prearm_refusal``, as ArduPilot's pre-arm checks): arming is refused, with
 the reason, while the chamber is below dp_min, the estimator is not healthy (FAILED;
-DEGRADED, predicting on a late sensor, still arms), there is no commanding ground station
+DEGRADED, predicting on a late sensor, still arms), the robot is beyond the geofence (as the
+fence failsafe sees it: companion/mavlink/fence_protocol.py), there is no commanding ground station
 (over MAVLink: the station asking was not heard; the no-link LocalLink has no such check)
 or a mission upload is in progress. Force-arm (param2 = 21196) overrides all but suction.
 """
@@ -109,6 +110,10 @@ def prearm_refusal(v: Companion, force: bool = False) -> str | None:
         return None
     if s.estimate.health == Health.FAILED:  # DEGRADED is usable: it predicts on a late sensor
         return f"estimator not healthy ({s.estimate.health.name})"
+    fence = getattr(v.vehicle, "fence", None)  # ArduPilot's fence pre-arm check
+    e = s.estimate
+    if fence is not None and fence.breached(e.x_m, e.y_m):
+        return f"outside the geofence at ({e.x_m:.2f}, {e.y_m:.2f}) m"
     link_check = getattr(v.vehicle, "arm_refusal", None)  # the MAVLink endpoint's; LocalLink has none
     why = link_check() if link_check is not None else None
     if why:
@@ -125,6 +130,17 @@ def _gcs_lost(v: Companion) -> bool:
     does not count (the endpoint's ``gcs_last_heartbeat``: companion/mavlink/gcs_control.py)."""
     last = v.vehicle.gcs_last_heartbeat
     return v.armed and last is not None and v.wall_clock() - last > v.params.fs_gcs_timeout_s
+
+
+def _fence_breached(v: Companion) -> bool:
+    """Armed, and the estimate beyond the fence in force by more than fs_fence_margin_m
+    (companion/mavlink/fence_protocol.py; an endpoint with no fence store, LocalLink, has no
+    fence). HOLD stops the tracks; no action lowers the suction."""
+    fence = getattr(v.vehicle, "fence", None)
+    if not v.armed or fence is None:
+        return False
+    e = v.sample.estimate
+    return fence.breached(e.x_m, e.y_m)
 
 
 @dataclass(frozen=True)
@@ -153,6 +169,7 @@ FAILSAFES: tuple[FailsafeSpec, ...] = (
                  "fs_persist_s", "fs_ekf_action"),
     FailsafeSpec("suction", "suction below dp_min", lambda v: v.sample.dp_pa < v.dp_min_pa,
                  "fs_dp_persist_s", "fs_dp_action"),
+    FailsafeSpec("fence", "beyond the geofence", _fence_breached, "fs_fence_persist_s", "fs_fence_action"),
 )
 
 

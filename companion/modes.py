@@ -7,7 +7,8 @@ Every mode keeps the suction running: the fan is never stopped on a wall. A mode
 
 - HOLD, MANUAL, GUIDED: the tracks stop. (No manual input or guided target is supported:
   MANUAL and GUIDED are accepted because ground stations set them on the way to a mission.)
-- AUTO: the stored mission's reference, item by item; at its end, HOLD.
+- AUTO: the stored mission's reference, item by item; at its end, HOLD. Refused (MissionError)
+  when the path from the robot leaves the geofence in force (companion/mavlink/fence_protocol.py).
 - RTL: a straight return to the position the companion started at; at its end, HOLD.
 
 A driving mode drives only while armed: ``start`` builds its plan (refused with a reason,
@@ -93,6 +94,9 @@ class Auto(_Driving):
         else:
             plan = build_plan(v.items, v.pose(), v.params, home_item=v.home_item,
                               first=ms.current, t_start_s=t)
+            fence = getattr(v.vehicle, "fence", None)  # from here, in the fence (may drive back in)
+            if fence is not None:
+                fence.check_plan(plan)
         ms.current = plan.first
         ms.state = STATE_ACTIVE
         v.reported = {s for s in v.reported if s < plan.first}

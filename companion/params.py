@@ -215,4 +215,14 @@ COMPANION_SPECS = register((
     param("fs_dp_persist_s", 0.2, "s", 0.0, 60.0, "failsafe",
        "Persistence of the suction failsafe (shorter: a robot below dp_min may slide).",
        config_only=_FS),
+    param("fs_fence_action", "hold", "-", None, None, "failsafe",
+       "Action when the estimate is beyond the geofence (the wall, or the fence uploaded within "
+       "it): 'hold', 'stop' or 'none'; the fan stays on in every case.", ("hold", "stop", "none"),
+       config_only=_FS),
+    param("fs_fence_persist_s", 0.5, "s", 0.0, 60.0, "failsafe",
+       "Persistence of the fence failsafe. Chosen: 0.5 s, 2.5 cm at the mission speed.", config_only=_FS),
+    param("fs_fence_margin_m", 0.05, "m", 0.0, 1.0, "failsafe",
+       "The estimate may be this far beyond the fence before it counts as a breach (position "
+       "noise). Chosen: 5 cm, one sigma of a raw UWB fix (uwb_sigma_m); the estimate is "
+       "tighter, and the persistence rides out the rest.", config_only=_FS),
 ), _check)

@@ -64,8 +64,9 @@ def test_autopilot_version_capabilities(vehicle):
     assert av.capabilities & ml.MAV_PROTOCOL_CAPABILITY_MISSION_INT
     assert av.capabilities & ml.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     assert av.capabilities & ml.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+    assert av.capabilities & ml.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE  # tests/test_fence_protocol.py
     # nothing claimed that is not implemented
-    for cap in (ml.MAV_PROTOCOL_CAPABILITY_FTP, ml.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE,
+    for cap in (ml.MAV_PROTOCOL_CAPABILITY_FTP,
                 ml.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY, ml.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT,
                 ml.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE):
         assert not av.capabilities & cap

@@ -176,7 +176,7 @@ def test_the_wall_is_the_fence_and_rally_points_are_none(link):
         assert abs(x - wx) < 0.02 and abs(y - wy) < 0.02, (corners, want)
     gcs.mav.mission_request_list_send(1, 1, 2)
     assert gcs.wait("MISSION_COUNT", cond=lambda m: m.mission_type == 2).count == 0
-    for mt in (1, 2):
+    for mt in (2,):  # rally points are not supported (fence uploads: tests/test_fence_protocol.py)
         gcs.mav.mission_count_send(1, 1, 0, mt)
         assert gcs.wait("MISSION_ACK").type == ml.MAV_MISSION_ACCEPTED
         gcs.mav.mission_count_send(1, 1, 3, mt)

@@ -28,8 +28,9 @@ def mission_path_for(param_path: str | Path | None) -> Path | None:
 
 
 class MissionFile:
-    def __init__(self, path: Path, warn: Callable[[str], None] = lambda text: None) -> None:
-        self.path, self.warn = path, warn
+    def __init__(self, path: Path, warn: Callable[[str], None] = lambda text: None,
+                 what: str = "mission") -> None:
+        self.path, self.warn, self.what = path, warn, what  # what: "mission" or "fence"
 
     def save(self, items: list[MissionItem]) -> None:
         tmp = self.path.with_suffix(self.path.suffix + ".tmp")
@@ -39,8 +40,8 @@ class MissionFile:
                 f.flush()
                 os.fsync(f.fileno())
             os.replace(tmp, self.path)
-        except OSError as e:  # a full or read-only disk: the mission stays in memory
-            self.warn(f"mission not saved to {self.path}: {e}")
+        except OSError as e:  # a full or read-only disk: it stays in memory
+            self.warn(f"{self.what} not saved to {self.path}: {e}")
 
     def load(self, check: Callable[[list[MissionItem]], None]) -> list[MissionItem]:
         """The saved items, checked by ``check`` (raises to refuse), or [] with a warning."""
@@ -54,6 +55,6 @@ class MissionFile:
             items = [MissionItem(**{k: v for k, v in d.items() if k in names}) for d in doc["items"]]
             check(items)
         except Exception as e:  # noqa: BLE001 - any bad file: start without it, and say why
-            self.warn(f"saved mission {self.path} ignored: {e}")
+            self.warn(f"saved {self.what} {self.path} ignored: {e}")
             return []
         return items

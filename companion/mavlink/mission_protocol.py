@@ -16,8 +16,11 @@ whatever the ground station sent (ArduPilot does the same).
 
 Download: MISSION_REQUEST_LIST -> MISSION_COUNT; MISSION_REQUEST_INT (or legacy
 MISSION_REQUEST, answered with MISSION_ITEM) -> the item as stored; the GCS's MISSION_ACK
-ends it. Geofence (1) and rally (2) are not supported: downloads answer count 0, an upload
-of count 0 is accepted, a non-empty one refused with UNSUPPORTED.
+ends it. Geofence (1): uploaded, checked, served and cleared through the same transfer by
+the vehicle's fence store (companion/mavlink/fence_protocol.py); without one (LocalLink) the
+wall is served. Rally (2) is not supported: downloads answer count 0, an upload of count 0 is
+accepted, a non-empty one refused with UNSUPPORTED. A mission upload is checked against the
+fence in force too (its items and its path: mission/fence.py).
 
 Also MISSION_CLEAR_ALL and MISSION_SET_CURRENT. MISSION_CURRENT and MISSION_ITEM_REACHED
 are sent by the vehicle (telemetry.py / app.py) from ``current`` and ``state`` here.
@@ -36,6 +39,8 @@ from mission.items import (GLOBAL_FRAMES, MISSION_ACCEPTED, MISSION_DENIED, MISS
                            check_mission, has_home, is_home_item)
 from mission.items import home_item as vehicle_home
 
+from companion.mavlink.fence_protocol import FenceStore, wall_fence
+
 TYPE_MISSION, TYPE_FENCE, TYPE_RALLY, TYPE_ALL = (ml.MAV_MISSION_TYPE_MISSION, ml.MAV_MISSION_TYPE_FENCE,
                                               ml.MAV_MISSION_TYPE_RALLY, ml.MAV_MISSION_TYPE_ALL)
 # MISSION_STATE
@@ -52,24 +57,12 @@ class _Upload:
     retries: int = 0
 
 
-def wall_fence(w: WallMap) -> list[MissionItem]:
-    """The wall's usable area as a geofence: one inclusion polygon of its four corners
-    (MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, param1 = vertex count), in lat/lon."""
-    lo_x, hi_x, lo_y, hi_y = w.x_min + w.margin, w.x_max - w.margin, w.y_min + w.margin, w.y_max - w.margin
-    out = []
-    for k, (x, y) in enumerate(((lo_x, lo_y), (hi_x, lo_y), (hi_x, hi_y), (lo_x, hi_y))):
-        lat, lon = w.wall_to_latlon(x, y)
-        out.append(MissionItem(k, 0, ml.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, 4.0, 0.0, 0.0, 0.0,
-                               round(lat * 1e7), round(lon * 1e7), 0.0, 0, 1, TYPE_FENCE))
-    return out
-
-
 class MissionProtocol:
     def __init__(self, mav, *, params: Callable, clock: Callable[[], float], send, statustext,
                  home_item: Callable[[], bool], upload_refusal: Callable[[], str | None],
                  on_stored: Callable[[list[MissionItem]], None],
                  on_set_current: Callable[[int], str | None], file=None,
-                 home: Callable[[], MissionItem] | None = None) -> None:
+                 home: Callable[[], MissionItem] | None = None, fence: FenceStore | None = None) -> None:
         self.mav, self.params, self.clock, self.send, self.statustext = mav, params, clock, send, statustext
         self.home_item, self.upload_refusal = home_item, upload_refusal
         self.on_stored, self.on_set_current = on_stored, on_set_current
@@ -82,6 +75,7 @@ class MissionProtocol:
         self.file = file  # the mission kept across restarts (mission_file.py), or None
         self.home = home or (lambda: vehicle_home(self.params()))  # the vehicle's home as item 0
         self._restored = file is None
+        self.fence = fence  # the geofence in force (None: the wall, read-only)
 
     # --- helpers ---------------------------------------------------------------------------
     def _ack(self, partner, result: int, mission_type: int) -> None:
@@ -95,7 +89,7 @@ class MissionProtocol:
 
     def _refuse(self, partner, code: int, reason: str, mission_type: int = TYPE_MISSION) -> None:
         self.stats["refused"] += 1
-        self.statustext(4, f"mission refused: {reason}")
+        self.statustext(4, f"{'fence' if mission_type == TYPE_FENCE else 'mission'} refused: {reason}")
         self._ack(partner, code, mission_type)
 
     # --- dispatch ---------------------------------------------------------------------------
@@ -113,6 +107,8 @@ class MissionProtocol:
         elif t in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             self._on_request(partner, int(m.seq), mt, legacy=(t == "MISSION_REQUEST"))
         elif t == "MISSION_CLEAR_ALL":
+            if mt in (TYPE_FENCE, TYPE_ALL) and self.fence is not None:
+                self.fence.clear()  # back to the wall (even if the mission's clear is refused)
             if mt in (TYPE_MISSION, TYPE_ALL):
                 why = self.upload_refusal()
                 if why:
@@ -136,6 +132,9 @@ class MissionProtocol:
             self._refuse(partner, MISSION_DENIED, "another upload is in progress", mt)
             return
         self._up = None
+        if mt == TYPE_FENCE and self.fence is not None:
+            self._fence_count(partner, count)
+            return
         if mt in (TYPE_FENCE, TYPE_RALLY):
             if count == 0:
                 self._ack(partner, MISSION_ACCEPTED, mt)
@@ -177,7 +176,9 @@ class MissionProtocol:
             return
         try:
             it = MissionItem.from_msg(m)
-            if self.home_item() and is_home_item(it):
+            if up.mission_type == TYPE_FENCE:
+                self.fence.check_item(it)
+            elif self.home_item() and is_home_item(it):
                 it = self.home()  # never stored as received: it is the vehicle's
             else:
                 check_item(it, WallMap.from_params(self.params()), self.params())
@@ -190,8 +191,13 @@ class MissionProtocol:
             self._request()
             return
         self._up = None
+        if up.mission_type == TYPE_FENCE:
+            self._fence_done(partner, up)
+            return
         try:
             check_mission(up.items, self.params(), has_home(up.items, self.home_item()))
+            if self.fence is not None:
+                self.fence.check_mission(up.items, has_home(up.items, self.home_item()))
             why = self.upload_refusal()
             if why:
                 raise MissionError(MISSION_DENIED, why)
@@ -205,6 +211,37 @@ class MissionProtocol:
         self._ack(partner, MISSION_ACCEPTED, mt)
         self.statustext(6, f"mission stored: {up.count} items")
 
+    def _fence_count(self, partner, count: int) -> None:
+        lim = self.params().mis_max_items
+        if count > lim:
+            self._refuse(partner, MISSION_NO_SPACE, f"{count} items, at most {lim} (mis_max_items)", TYPE_FENCE)
+        elif count == 0:
+            self.fence.clear()
+            self._ack(partner, MISSION_ACCEPTED, TYPE_FENCE)
+            self.statustext(6, "fence cleared: the wall is the fence")
+        else:
+            self._up = _Upload(partner, count, TYPE_FENCE)
+            self._request()
+
+    def _fence_done(self, partner, up: _Upload) -> None:
+        try:
+            notes = self.fence.store(up.items)
+        except MissionError as e:
+            self._last_ack = (partner, up.count - 1, e.code)
+            self._refuse(partner, e.code, str(e), TYPE_FENCE)
+            return
+        self.stats["uploads"] += 1
+        self._last_ack = (partner, up.count - 1, MISSION_ACCEPTED)
+        self._ack(partner, MISSION_ACCEPTED, TYPE_FENCE)
+        self.statustext(6, f"fence stored: {up.count} items")
+        for text in notes:
+            self.statustext(4, text)
+        try:  # the mission stays; AUTO refuses to drive it out of the fence (companion/modes.py)
+            if self.items:
+                self.fence.check_mission(self.items, has_home(self.items, self.home_item()))
+        except MissionError as e:
+            self.statustext(4, f"the stored mission leaves the fence: {e}")
+
     def _cancel(self, code: int, reason: str, seq: int | None = None) -> None:
         up, self._up = self._up, None
         self._last_ack = (up.partner, seq, code) if seq is not None else None
@@ -215,7 +252,9 @@ class MissionProtocol:
         wall itself, read-only), or no rally points."""
         if mt == TYPE_MISSION:
             return self.items
-        return wall_fence(WallMap.from_params(self.params())) if mt == TYPE_FENCE else []
+        if mt == TYPE_FENCE:
+            return self.fence.served() if self.fence is not None else wall_fence(WallMap.from_params(self.params()))
+        return []
 
     def _on_request(self, partner, seq: int, mt: int, legacy: bool) -> None:
         items = self._list(mt)

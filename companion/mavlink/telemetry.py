@@ -57,7 +57,8 @@ class VehicleSnapshot:
 
 # SYS_STATUS bits (MAV_SYS_STATUS_SENSOR). The UWB tag is the robot's absolute position
 # source: it is reported as the GPS (MAVSDK's global and local position health follow it); the
-# wall's area is the geofence (MAVProxy reports a breach when its health bit clears); the
+# geofence (the wall, or the fence uploaded within it) is healthy unless breached, as the
+# fence failsafe sees it (MAVProxy reports a breach when its health bit clears); the
 # pre-arm checks' bit is what MAVSDK's is_armable reads (measured with MAVSDK 4.1).
 MAV_GYRO, MAV_ACCEL, MAV_DIFF_PRESSURE, MAV_POSITION = 0x1, 0x2, 0x10, 0x20
 MAV_XY_CONTROL, MAV_MOTORS, MAV_GEOFENCE, MAV_AHRS, MAV_PREARM = 0x4000, 0x8000, 0x100000, 0x200000, 0x10000000
@@ -176,9 +177,9 @@ class Telemetry:
             health &= ~MAV_POSITION
         if s.dp_pa < s.dp_min_pa:
             health &= ~MAV_DIFF_PRESSURE
-        w = self.v.wall
-        if not (w.x_min <= s.x_m <= w.x_max and w.y_min <= s.y_m <= w.y_max):
-            health &= ~MAV_GEOFENCE  # off the wall's area: the fence is breached
+        fence = getattr(self.v, "fence", None)  # the fence in force (fence_protocol.py)
+        if fence is not None and fence.breached(s.x_m, s.y_m):
+            health &= ~MAV_GEOFENCE  # beyond the fence (the wall, or what was uploaded): breached
         refusal = getattr(getattr(self.v.core, "failsafes", None), "arming_refusal", None)
         if refusal is None or refusal(False):
             health &= ~MAV_PREARM  # armable only while the pre-arm checks pass

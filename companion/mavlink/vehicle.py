@@ -5,8 +5,8 @@ MAV_TYPE_GROUND_ROVER, autopilot ARDUPILOTMEGA or PX4 as param mav_autopilot say
 heartbeat's custom_mode, the integer parameter encoding and the home-item convention
 follow it; both mode encodings are accepted either way). HEARTBEAT at 1 Hz and at once
 after every arm or mode change. AUTOPILOT_VERSION announces MAVLINK2, MISSION_INT,
-COMMAND_INT and the parameter encoding in use: nothing else (no FTP, fence, rally, float
-missions, offboard).
+COMMAND_INT, MISSION_FENCE (companion/mavlink/fence_protocol.py) and the parameter encoding
+in use: nothing else (no FTP, rally, float missions, offboard).
 
 Who may talk to it: MAVLink 2 signing (companion/mavlink/signing.py, parameter mav_signing)
 decides which messages are dispatched at all; one commanding ground station
@@ -32,6 +32,7 @@ from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 from companion.logchannels import severity_level  # noqa: E402
 from companion.mavlink import modes  # noqa: E402
 from companion.mavlink.commands import Commands  # noqa: E402
+from companion.mavlink.fence_protocol import FenceStore, fence_path_for  # noqa: E402
 from companion.mavlink.gcs_control import MISSION_WRITES, GcsControl  # noqa: E402
 from companion.mavlink.mission_file import MissionFile, mission_path_for  # noqa: E402
 from companion.mavlink.mission_protocol import MissionProtocol  # noqa: E402
@@ -104,6 +105,8 @@ class MavlinkVehicle:
         self._any_gcs = False  # a ground station's HEARTBEAT was heard (once)
         self._next_hb = 0.0
         self._statustext_id = 0
+        self.fence = FenceStore(lambda: self.store.params, path=fence_path_for(store.path),
+                                warn=lambda text: log("warning", text))
         self.params_proto = ParamProtocol(self.mav, store, bytewise=self.bytewise, send=self.send,
                                           statustext=self.statustext, on_change=self._params_changed)
         self.mission = MissionProtocol(
@@ -111,7 +114,7 @@ class MavlinkVehicle:
             statustext=self.statustext, home_item=lambda: self.home_item,
             upload_refusal=core.upload_refusal, on_stored=core.mission_stored,
             on_set_current=core.set_current, file=mission_file(store.path, lambda text: log("warning", text)),
-            home=self.home_mission_item)
+            home=self.home_mission_item, fence=self.fence)
         self.commands = Commands(self)
         self.telemetry = Telemetry(self)
         self.rx_budget = attach_budget(self)  # reads bounded per poll (receive_budget.py)
@@ -154,7 +157,7 @@ class MavlinkVehicle:
 
     def capabilities(self) -> int:
         c = (CAP.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | CAP.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-             | CAP.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
+             | CAP.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | CAP.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE)
         c |= (CAP.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE if self.bytewise
               else CAP.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
         return c
