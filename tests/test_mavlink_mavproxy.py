@@ -170,3 +170,50 @@ def test_wpl_with_bad_item_refused_and_mission_kept(mavproxy_vehicle, tmp_path):
     mpx.expect("outside the wall", 5.0)
     time.sleep(0.3)
     assert mp.same_items(app.items, kept, wire=True)
+
+
+def _fence_file(path: Path, polygon, circle=None) -> Path:
+    """A QGC WPL 110 fence file as MAVProxy's ``fence save`` writes it (frame 0, lat/lon)."""
+    from mission.items import WallMap
+    from companion.params import Params
+    wm = WallMap.from_params(Params())
+    lines = ["QGC WPL 110"]
+    for k, (x, y) in enumerate(polygon):
+        lat, lon = wm.wall_to_latlon(x, y)
+        lines.append(f"{k}\t0\t0\t5001\t{len(polygon)}\t0\t0\t0\t{lat:.8f}\t{lon:.8f}\t0\t1")
+    if circle:
+        lat, lon = wm.wall_to_latlon(circle[0], circle[1])
+        lines.append(f"{len(polygon)}\t0\t0\t5004\t{circle[2]}\t0\t0\t0\t{lat:.8f}\t{lon:.8f}\t0\t1")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_fence_load_list_no_breach_inside_breach_outside(mavproxy_vehicle, tmp_path):
+    """Issue 13, item 4: MAVProxy's fence module uploads a fence shrinking the wall, lists it,
+    and prints "fence breach" only when the robot is beyond the fence in force."""
+    app, mpx = mavproxy_vehicle
+    mpx.send("module load fence")
+    mpx.expect("Loaded module fence", 5.0)
+    mpx.send(f"fence load {_fence_file(tmp_path / 'fence.txt', [(0.5, 0.5), (4, 0.5), (4, 4), (0.5, 4)], (2.5, 2.5, 0.5))}")
+    mpx.expect("TYPE_FENCE: ACCEPTED", 5.0)
+    wait_for(lambda: [i.command for i in app.vehicle.fence.items] == [5001] * 4 + [5004], 2.0)
+    mpx.send("fence list")
+    mpx.expect("Requesting 5 fence items", 3.0)
+    n0 = len(mpx.lines)
+    wait_for(lambda: sum(1 for x in mpx.lines[n0:] if x.startswith(("5001 ", "5004 "))) >= 5, 3.0)
+    time.sleep(1.5)  # SYS_STATUS at 1 Hz: the robot at (1, 1) is inside
+    assert not any("fence breach" in x.lower() for x in mpx.lines), [x for x in mpx.lines if "fence" in x.lower()]
+    # a fence away from the robot, in MAVProxy's older point-list format (return point, the
+    # vertices, the first again to close): now it is a breach, and MAVProxy says so
+    from mission.items import WallMap
+    from companion.params import Params
+    wm = WallMap.from_params(Params())
+    pts = [(6, 6), (5, 5), (8, 5), (8, 8), (5, 5)]
+    away = tmp_path / "away.txt"
+    away.write_text("".join("%.8f %.8f\n" % wm.wall_to_latlon(x, y) for x, y in pts))
+    mpx.send(f"fence load {away}")
+    mpx.expect("fence breach", 5.0)
+    assert [i.command for i in app.vehicle.fence.items] == [5000, 5001, 5001, 5001]
+    mpx.send("fence clear")
+    mpx.expect("fence OK", 5.0)
+    assert app.vehicle.fence.items == []

@@ -130,3 +130,26 @@ def test_health_is_ok_and_armable_on_the_wall(sdk):
         time.sleep(0.2)
         h = tel.health()
     assert h.is_global_position_ok and h.is_local_position_ok and h.is_home_position_ok and h.is_armable, h
+
+
+def test_geofence_upload_download_clear(sdk):
+    """Issue 13, item 4: MAVSDK's Geofence plugin uploads an inclusion polygon inside the wall
+    and an exclusion circle; the vehicle's fence is theirs; a download returns them; clear
+    brings back the wall (its four corners)."""
+    from mavsdk.plugins.geofence import Circle, FenceType, Geofence, GeofenceData, Point, Polygon
+    app, system, wm = sdk
+    geo = Geofence(system)
+    corners = [Point(*wm.wall_to_latlon(x, y)) for x, y in [(0.5, 0.5), (6.0, 0.5), (6.0, 6.0), (0.5, 6.0)]]
+    hole = Circle(Point(*wm.wall_to_latlon(3.0, 3.0)), 0.5, FenceType.EXCLUSION)
+    geo.upload_geofence(GeofenceData([Polygon(corners, FenceType.INCLUSION)], [hole]))
+    f = app.vehicle.fence
+    assert [i.command for i in f.items] == [5001] * 4 + [5004]
+    assert f.clearance(2.0, 2.0) > 0.5 and f.clearance(3.0, 3.0) < 0.0 and f.clearance(8.0, 8.0) < 0.0
+    down = geo.download_geofence()
+    assert len(down.polygons) == 1 and len(down.polygons[0].points) == 4 and len(down.circles) == 1
+    assert down.polygons[0].fence_type == FenceType.INCLUSION and down.circles[0].fence_type == FenceType.EXCLUSION
+    assert down.circles[0].radius == pytest.approx(0.5)
+    assert down.polygons[0].points[2].latitude_deg == pytest.approx(corners[2].latitude_deg, abs=1e-7)
+    geo.clear_geofence()
+    assert app.vehicle.fence.items == []
+    assert len(geo.download_geofence().polygons[0].points) == 4  # the wall's corners
