@@ -147,7 +147,7 @@ def flood_main(port: int, case: str, seconds: float, rate: float, out) -> None:
     if case == "big":
         frames = [bytes(range(256)) * 253 + bytes(232)]  # 65,000 bytes
     else:
-        msgs = [mav.param_request_read_encode(1, 1, b"Ks", -1),
+        msgs = [mav.param_request_read_encode(1, 1, b"SUCT_KS", -1),
                 mav.param_request_read_encode(1, 1, b"", 3),
                 mav.mission_request_list_encode(1, 1, 0),
                 mav.mission_request_int_encode(1, 1, 0, 0),

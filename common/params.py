@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,6 +52,8 @@ class ParamSpec:
     choices: tuple[str, ...] = ()  # for choice parameters (default is a str)
     #: why a ground station may not set it ('' = tunable over MAVLink): robot configuration
     config_only: str = ""
+    #: its MAVLink parameter id (``mav_id_of``: declared, or by the rule; '' = never sent)
+    mav_id: str = ""
 
     @property
     def tunable(self) -> bool:
@@ -115,17 +118,67 @@ CONFIG_GROUPS = {
 }
 
 
-def param(name, default, unit, lo, hi, group, doc, choices=(), *, config_only: str | None = None) -> ParamSpec:
+#: the MAVLink id's prefix of each group (ArduPilot style, as EK3_ or WPNAV_: ground stations
+#: group parameters by the id's first word); None: the group never goes over MAVLink
+MAV_ID_PREFIX: dict[str, str | None] = {
+    "robot": "ROB", "wall": "WALL", "fan": "FAN", "motor": "MOT", "control": "CTRL", "pid": "PID",
+    "pressure": "FAN", "safety": "SUCT", "estimator": "EKF", "mavlink": "MAV", "failsafe": "FS",
+    "sensors": None, "sim": None,
+}
+#: a name whose first word is one of these has that word as its id's prefix (mis_speed_mps:
+#: MIS_SPEED, not MAV_MIS_SPEED)
+MAV_ID_WORDS = {"ekf": "EKF", "fan": "FAN", "motor": "MOT", "ctrl": "CTRL", "pid": "PID",
+                "fs": "FS", "mav": "MAV", "mis": "MIS", "tel": "TEL", "wall": "WALL"}
+#: unit suffixes the id leaves out (the unit is in the metadata), longest first
+MAV_ID_UNITS = ("_rad_rts", "_rps_rts", "_rpm_s", "_pa_s", "_mps2", "_rps2", "_mps", "_dps",
+                "_rps", "_deg", "_rad", "_rpm", "_hz", "_m", "_s", "_g")
+MAV_ID_LEN = 16  # MAVLink's param_id
+_MAV_ID_RE = re.compile(r"[A-Z][A-Z0-9_]*")
+
+
+def mav_id_of(name: str, group: str, declared: str | None = None) -> str:
+    """A parameter's MAVLink id: the one its row declares (``mav_id=``), else by the rule:
+    the name upper-cased, less its unit suffix, after its group's prefix (``MAV_ID_PREFIX``)
+    unless its first word is a prefix already (``MAV_ID_WORDS``): Kx (control) CTRL_KX,
+    ekf_uwb_sigma_m EKF_UWB_SIGMA, fan_Kpf FAN_KPF. Upper case, at most 16 characters; a name
+    the rule makes longer must declare its id. '' for a group that never goes over MAVLink."""
+    if group not in MAV_ID_PREFIX:
+        raise ValueError(f"parameter {name!r}: group {group!r} has no MAVLink id prefix (MAV_ID_PREFIX)")
+    prefix = MAV_ID_PREFIX[group]
+    if declared is None:
+        if prefix is None:
+            return ""
+        stem = next((name[:-len(u)] for u in MAV_ID_UNITS if name.endswith(u)), name)
+        first, _, rest = stem.partition("_")
+        word = MAV_ID_WORDS.get(first.lower())
+        declared = f"{word}_{rest}" if word and rest else f"{prefix}_{stem}"
+        declared = declared.upper()
+        if len(declared) > MAV_ID_LEN:
+            raise ValueError(f"parameter {name!r}: its MAVLink id by the rule, {declared!r}, is "
+                             f"longer than {MAV_ID_LEN} characters: declare one (mav_id=)")
+    elif prefix is None:
+        raise ValueError(f"parameter {name!r}: group {group!r} never goes over MAVLink, no mav_id")
+    if len(declared) > MAV_ID_LEN or not _MAV_ID_RE.fullmatch(declared):
+        raise ValueError(f"parameter {name!r}: MAVLink id {declared!r} must be upper case (A-Z, 0-9, "
+                         f"'_'), at most {MAV_ID_LEN} characters")
+    return declared
+
+
+def param(name, default, unit, lo, hi, group, doc, choices=(), *, config_only: str | None = None,
+          mav_id: str | None = None) -> ParamSpec:
     """One row of a package's parameter table. ``config_only``: why the parameter is robot
     configuration, read-only over MAVLink ('' = tunable; None = its group's rule,
-    ``CONFIG_GROUPS``)."""
+    ``CONFIG_GROUPS``). ``mav_id``: its MAVLink id where the rule (``mav_id_of``) gives none
+    that fits or reads well."""
     if config_only is None:
         config_only = CONFIG_GROUPS.get(group, "")
-    return ParamSpec(name, default, unit, lo, hi, group, doc, tuple(choices), config_only)
+    return ParamSpec(name, default, unit, lo, hi, group, doc, tuple(choices), config_only,
+                     mav_id_of(name, group, mav_id))
 
 
 
 _REGISTRY: dict[str, ParamSpec] = {}  # name -> spec, in the order the tables were registered
+_BY_MAV_ID: dict[str, ParamSpec] = {}  # MAVLink id -> spec
 _SLOTTED: dict[tuple[str, ...], type] = {}  # Params' subclass for each set of names
 _CROSS_CHECKS: list[Callable[["Params"], None]] = []
 
@@ -138,7 +191,13 @@ def register(table: Iterable[ParamSpec], cross_check: Callable[["Params"], None]
         old = _REGISTRY.get(s.name)
         if old is not None and old != s:
             raise ValueError(f"parameter {s.name!r} declared twice")
+        other = _BY_MAV_ID.get(s.mav_id)
+        if s.mav_id and other is not None and other.name != s.name:
+            raise ValueError(f"parameters {other.name!r} and {s.name!r} have the same MAVLink id {s.mav_id!r}")
+    for s in table:
         _REGISTRY[s.name] = s
+        if s.mav_id:
+            _BY_MAV_ID[s.mav_id] = s
     if cross_check is not None and cross_check not in _CROSS_CHECKS:
         _CROSS_CHECKS.append(cross_check)
     return table
@@ -301,10 +360,13 @@ def describe_table() -> str:
             "Over MAVLink: 'tune' = a ground station may set it (within its range and the suction "
             "check, docs/mavlink.md); 'config' = robot configuration, set only in the parameter "
             "file or with --set at start, read-only over MAVLink (the reason follows).",
-            "", "| name | group | default | unit | range | MAVLink | description |",
-            "|---|---|---|---|---|---|---|"]
+            "MAVLink id: the parameter's id over MAVLink (what MAVProxy and QGroundControl show, "
+            "docs/mavlink.md); '-' = never sent (simulation only).",
+            "", "| name | MAVLink id | group | default | unit | range | MAVLink | description |",
+            "|---|---|---|---|---|---|---|---|"]
     for s in specs():
         rng = "/".join(s.choices) if s.choices else f"[{s.lo}, {s.hi}]"
         link = "tune" if s.tunable else f"config: {s.config_only}"
-        rows.append(f"| `{s.name}` | {s.group} | {s.default} | {s.unit} | {rng} | {link} | {s.doc} |")
+        mav_id = f"`{s.mav_id}`" if s.mav_id else "-"
+        rows.append(f"| `{s.name}` | {mav_id} | {s.group} | {s.default} | {s.unit} | {rng} | {link} | {s.doc} |")
     return "\n".join(rows)

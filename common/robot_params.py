@@ -17,9 +17,9 @@ ROBOT_SPECS = register((
     param("m", 2.73, "kg", 0.1, 100.0, "robot", "Robot mass. T2."),
     param("Iz", 0.0383, "kg m^2", 1e-4, 10.0, "robot", "Yaw inertia about the wall normal. T2."),
     param("l", 0.28, "m", 0.02, 2.0, "robot", "Track contact length. T2."),
-    param("B", 0.3, "m", 0.02, 2.0, "robot", "Tread: distance between track centre lines. T2."),
+    param("B", 0.3, "m", 0.02, 2.0, "robot", "Tread: distance between track centre lines. T2.", mav_id="ROB_TREAD"),
     param("H", 0.116, "m", 0.0, 1.0, "robot", "Height of the centre of mass above the wall. T2."),
-    param("b", 0.045, "m", 0.005, 0.5, "robot", "Track width. T2 (not used by the model)."),
+    param("b", 0.045, "m", 0.005, 0.5, "robot", "Track width. T2 (not used by the model).", mav_id="ROB_TRACK_W"),
     param("l1", 0.193, "m", 0.01, 2.0, "robot", "Suction chamber length. T2."),
     param("l2", 0.179, "m", 0.01, 2.0, "robot", "Suction chamber width. T2."),
     param("d", 0.03, "m", 0.0, 0.5, "robot", "Width of the sealing edge. T2."),
@@ -57,13 +57,13 @@ ROBOT_SPECS = register((
     param("fan_max_rpm", 30000.0, "rpm", 100.0, 1e5, "fan", "Fan speed limit. Chosen: a small centrifugal fan."),
     param("fan_k_pa_per_rpm2", 9.0e-6, "Pa/rpm^2", 1e-9, 1e-3, "fan",
        "Static pressure per squared fan speed at nominal leakage: 8.1 kPa at full speed. Chosen "
-       "so the heading-up set-point (about 4.3 kPa) needs about 73% speed."),
+       "so the heading-up set-point (about 4.3 kPa) needs about 73% speed.", mav_id="FAN_K_PA"),
     param("fan_tau_s", 0.15, "s", 0.001, 10.0, "fan", "Fan motor speed lag (first order). Chosen."),
     param("chamber_tau_s", 0.1, "s", 0.001, 10.0, "fan", "Chamber pressure response (first order). Chosen."),
     param("leak_amp", 0.15, "-", 0.0, 0.9, "fan",
        "Relative variation of leakage along the wall: static pressure is divided by "
        "1 + leak_amp sin(2 pi X / leak_wavelength_m) sin(2 pi Y / leak_wavelength_m). Chosen."),
-    param("leak_wavelength_m", 1.0, "m", 0.01, 100.0, "fan", "Spatial period of the leakage variation. Chosen."),
+    param("leak_wavelength_m", 1.0, "m", 0.01, 100.0, "fan", "Spatial period of the leakage variation. Chosen.", mav_id="FAN_LEAK_WAVELEN"),
     # --- sprocket motors (not in the paper) -------------------------------------------
     param("motor_tau_s", 0.05, "s", 0.001, 5.0, "motor", "Sprocket speed loop lag (first order). Chosen."),
     param("motor_omega_max_rps", 15.0, "rad/s", 0.1, 1000.0, "motor",

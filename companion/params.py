@@ -37,37 +37,37 @@ COMPANION_SPECS = register((
     param("dp_min_form", "summed", "-", None, None, "safety",
        "Traction condition of dp_min: 'summed' is the paper's summed-traction form; 'per_track' "
        "requires the lighter track alone to carry its share (docs/model.md section 5).",
-       ("summed", "per_track"), config_only=_DP_MIN),
+       ("summed", "per_track"), config_only=_DP_MIN, mav_id="SUCT_DPMIN_FORM"),
     param("pressure_setpoint", "paper", "-", None, None, "safety",
        "'paper': Ks dp_min(psi, gamma) with worst-case acceleration at every instant. "
        "'traction': Ks times the pressure that covers the traction the trajectory controller "
        "asks for now (plus a_min_g), never below the static conditions times Ks.",
-       ("paper", "traction")),
+       ("paper", "traction"), mav_id="SUCT_SETPOINT"),
     param("turn_pressure_floor", "mean", "-", None, None, "safety",
        "Set-point floor while the reference turns (arcs, circles, pivots). 'mean': at least Ks "
        "times the mean of dp_min over all headings, so the chamber does not dip where only the "
        "steering condition binds: there the tracks' lateral friction use reached 0.6 and the "
        "sideslip of a skid turn is least predictable (paper circle: settling 30.7 -> 7.5 s for "
        "6% more fan effort, docs/design.md). 'off': the set-point rule alone (the paper's). Ours.",
-       ("mean", "off")),
+       ("mean", "off"), mav_id="SUCT_TURN_FLOOR"),
     param("dp_min_steering", "balance", "-", None, None, "safety",
        "Reading of dp_min's steering condition. 'balance': (G cos(gamma) |cos psi| + mu_t G "
        "sin(gamma)) / ((mu_t + mu_delta_t/k_s) Ap), from the lateral balance the paper writes "
        "before it (eq. 33, F1' + F2' = G cos(gamma) cos(psi) + m a_y). 'printed': eq. 34-35 as "
        "printed, G cos(gamma) |sin psi| / ((mu + mu_delta/k_s) Ap), which vanishes heading "
        "sideways where the lateral load is largest. Ours: 'balance' (docs/reproduction.md, "
-       "readings of the paper).", ("balance", "printed"), config_only=_DP_MIN),
+       "readings of the paper).", ("balance", "printed"), config_only=_DP_MIN, mav_id="SUCT_DPMIN_STEER"),
     param("dp_min_tipping", "derived", "-", None, None, "safety",
        "Reading of dp_min's lengthwise tipping term. 'derived': 6(n-1)/((n+1) l), from the "
        "support-wheel load of eq. 31 times 2n; 'printed': 2(n-1)/((n+1) l) as eq. 32 and 35 "
-       "print it. Ours: 'derived'.", ("derived", "printed"), config_only=_DP_MIN),
+       "print it. Ours: 'derived'.", ("derived", "printed"), config_only=_DP_MIN, mav_id="SUCT_DPMIN_TIP"),
     param("traction_margin", 1.25, "-", 1.0, 10.0, "safety",
        "With pressure_setpoint='traction': factor on the pressure the traction asked now needs "
        "(the paper's Ks = 2 stays on the static conditions). Chosen: covers the one-tick lag "
-       "of the asked forces and a 20% error in mu."),
+       "of the asked forces and a 20% error in mu.", mav_id="SUCT_TRAC_MARGIN"),
     param("traction_a_min_g", 0.05, "g", 0.0, 2.0, "safety",
        "With pressure_setpoint='traction': acceleration reserve always kept on top of the "
-       "current demand. Chosen: covers the set-point rate limits of the trajectory controller."),
+       "current demand. Chosen: covers the set-point rate limits of the trajectory controller.", mav_id="SUCT_TRAC_A_MIN"),
     # --- trajectory controller (FLCT, section 3.2) -----------------------------------
     param("controller", "flct", "-", None, None, "control", "Trajectory controller.", ("flct", "pid")),
     param("ctrl_rate_hz", 100.0, "Hz", 10.0, 1000.0, "control",
@@ -90,24 +90,24 @@ COMPANION_SPECS = register((
        "|ey| at which the lateral error is fully 'big' (NB/PB). Chosen: the paper gives no "
        "membership functions as numbers (its Fig. 8); 0.05 m, a quarter of its 0.2 m starting "
        "offset, so the scheduler moves over the last part of the approach (measured against "
-       "0.2 m in docs/reproduction.md)."),
+       "0.2 m in docs/reproduction.md).", mav_id="CTRL_FUZZY_EY"),
     param("fuzzy_epsi_range_deg", 30.0, "deg", 0.1, 180.0, "control",
-       "|e_psi| at which the heading error is fully 'big'. Chosen (no number in the paper)."),
+       "|e_psi| at which the heading error is fully 'big'. Chosen (no number in the paper).", mav_id="CTRL_FUZZY_EPSI"),
     param("reference_heading", "drivable", "-", None, None, "control",
        "Heading the controllers are asked to hold. 'drivable': the path's tangent plus the "
        "sideslip a skid-steered robot has on the wall (on arcs the heading at which its centre "
        "moves along the path, on straights the crab under its weight), companion/drivable.py. "
-       "'path': the tangent itself, as the paper's eq. 38-39. Ours.", ("drivable", "path")),
+       "'path': the tangent itself, as the paper's eq. 38-39. Ours.", ("drivable", "path"), mav_id="CTRL_REF_HDG"),
     param("sideslip_learning", "auto", "-", None, None, "control",
        "Correct the drivable reference's model s0 from the estimate's lateral speed vy "
        "(companion/drivable.py): 'auto' only where vy is measured independently of the "
        "sideslip model (estimator='oracle' in SITL: no sensor aboard gives it; the EKF's vy "
        "comes from that model), 'on' whenever vy is known, 'off' (the paper). Ours.",
-       ("auto", "on", "off")),
+       ("auto", "on", "off"), mav_id="CTRL_SLIP_LEARN"),
     param("twist_feedback", "on", "-", None, None, "control",
        "FLCT's twist-error feedback on the track speed targets (twist_Kfb, twist_Ki): 'on', or "
        "'off' for the paper's FLCT, which sets the speeds from the slip inversion alone. Ours.",
-       ("on", "off")),
+       ("on", "off"), mav_id="CTRL_TWIST_FB"),
     param("twist_Kfb", 0.5, "-", 0.0, 100.0, "control",
        "Proportional twist-error feedback on the track speed targets (beyond the paper, see "
        "companion/trajectory.py). 0 = the paper's FLCT."),
@@ -115,17 +115,17 @@ COMPANION_SPECS = register((
        "Integral gain on the twist error, added to the track speed targets (beyond the paper: "
        "its slip inversion ignores lateral sliding in a skid turn). 0 = the paper's FLCT."),
     param("twist_int_max", 0.05, "m/s", 0.0, 1.0, "control",
-       "Limit of the twist integral's contribution to a track speed target."),
+       "Limit of the twist integral's contribution to a track speed target.", mav_id="CTRL_TWIST_IMAX"),
     param("noise_band", "on", "-", None, None, "control",
        "Do not chase the position estimate's noise: within ctrl_noise_sigmas of the path the "
        "lateral error both controllers act on is shrunk (companion/noise_floor.py). 'off': the "
        "paper. No effect on the truth (sigma 0). Ours.", ("on", "off")),
     param("ctrl_noise_heading_deg", 0.5, "deg", 0.0, 10.0, "control",
        "With noise_band on: the heading one sigma of position noise may ask, inside the band. "
-       "Chosen: 0.5 passed 25 of a 40-run slice of the robustness campaign, 0.3 21, 0.8 24."),
+       "Chosen: 0.5 passed 25 of a 40-run slice of the robustness campaign, 0.3 21, 0.8 24.", mav_id="CTRL_NOISE_HDG"),
     param("ctrl_noise_sigmas", 3.0, "-", 0.0, 100.0, "control",
-       "Width of that noise band in position sigmas; the full lateral gain returns at twice it."),
-    param("yaw_rate_max_rps", 1.0, "rad/s", 0.01, 20.0, "control", "Limit on the desired yaw rate. Chosen."),
+       "Width of that noise band in position sigmas; the full lateral gain returns at twice it.", mav_id="CTRL_NOISE_SIGS"),
+    param("yaw_rate_max_rps", 1.0, "rad/s", 0.01, 20.0, "control", "Limit on the desired yaw rate. Chosen.", mav_id="CTRL_YAWRATE_MAX"),
     # --- PID baseline (eq. 41-42) -----------------------------------------------------
     param("pid_Tp", 5.05, "rad/s per rad", 0.0, 1000.0, "pid", "PID proportional gain Tp (sprocket rad/s per rad). Chosen by tuning."),
     param("pid_Ti", 123.4, "s", 0.01, 1e4, "pid", "PID integral time Ti. Chosen by tuning."),
@@ -141,7 +141,7 @@ COMPANION_SPECS = register((
        "linear; a centrifugal fan's pressure grows with n^2, so the feed-forward inverts that."),
     param("fan_rate_limit_rpm_s", 20000.0, "rpm/s", 1.0, 1e6, "pressure", "Rate limit of the fan speed command. Chosen."),
     param("setpoint_rate_limit_pa_s", 3000.0, "Pa/s", 1.0, 1e6, "pressure",
-       "Rate limit on falling pressure set-points (rises pass at once: safety first). Chosen."),
+       "Rate limit on falling pressure set-points (rises pass at once: safety first). Chosen.", mav_id="FAN_SP_RATE_LIM"),
     # --- simulation ---------------------------------------------------------------------
     param("log_rate_hz", 50.0, "Hz", 1.0, 1000.0, "sim",
        "Rate of the numeric series in a run's MCAP log (events are logged when they happen). "

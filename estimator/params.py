@@ -52,7 +52,7 @@ ESTIMATOR_SPECS = register((
     param("ekf_vy_model_gain", 0.88, "-", 0.0, 2.0, "estimator",
        "Gain on the sideslip model vy = s0 psi_dot (estimator/ekf.py SideslipModel, the "
        "friction balance of companion/model.py s0_balance); 0 = no model (vy is the state "
-       "alone). 0.88: least squares against sitl/plant.py in closed loop (circle and line)."),
+       "alone). 0.88: least squares against sitl/plant.py in closed loop (circle and line).", mav_id="EKF_VY_MDL_GAIN"),
     param("ekf_q_pos_mps", 0.001, "m/s/sqrt(Hz)", 0.0, 10.0, "estimator",
        "Process noise on X, Y: what the model still leaves out (tag vibration, wall "
        "unevenness). Chosen."),
@@ -61,15 +61,15 @@ ESTIMATOR_SPECS = register((
        "UWB noise per axis assumed by the filter; the device's sigma_m is used if larger."),
     param("ekf_uwb_sigma_floor_m", 0.02, "m", 0.0, 10.0, "estimator",
        "Floor on the UWB noise (AP floors Nooploop at 0.1 m; ours is lower because the test "
-       "bench reports 5 cm)."),
+       "bench reports 5 cm).", mav_id="EKF_UWB_SIG_MIN"),
     param("ekf_uwb_gate_chi2", 11.83, "-", 0.1, 1000.0, "estimator",
        "Mahalanobis gate on the 2-D UWB innovation: chi-square(2) at 99.73% ('3 sigma'). PX4 and "
-       "AP gate position at 5 sigma (chi2 = 25 per axis)."),
+       "AP gate position at 5 sigma (chi2 = 25 per axis).", mav_id="EKF_UWB_GATE"),
     param("ekf_uwb_reset_s", 2.0, "s", 0.1, 1e4, "estimator",
        "Every UWB sample rejected for this long (while samples keep arriving): reset position "
        "to the UWB and inflate P, like PX4's reset on innovation-check timeout."),
     param("ekf_uwb_use_vel", 0, "-", 0, 1, "estimator", "1: fuse the tag's velocity when it reports one."),
-    param("ekf_uwb_vel_sigma_mps", 0.05, "m/s", 0.001, 10.0, "estimator", "UWB velocity noise per axis assumed by the filter."),
+    param("ekf_uwb_vel_sigma_mps", 0.05, "m/s", 0.001, 10.0, "estimator", "UWB velocity noise per axis assumed by the filter.", mav_id="EKF_UWB_VEL_SIG"),
     param("ekf_uwb_timeout_s", 1.0, "s", 0.05, 100.0, "estimator",
        "No UWB fused for this long: health DEGRADED ('not aiding after about 1 s', PX4/AP)."),
     param("ekf_imu_timeout_s", 0.2, "s", 0.01, 100.0, "estimator", "No IMU sample for this long: DEGRADED."),
@@ -80,9 +80,9 @@ ESTIMATOR_SPECS = register((
     param("ekf_yaw_bias_sigma_rad", _D(1.5), "rad", 1e-5, 3.2, "estimator",
        "IMU yaw slow error, a Gauss-Markov state (with the white part: the INS's 2 deg). "
        "Fusing the yaw as white 2 deg noise at 100 Hz averaged its slow error away on paper "
-       "and let it pull the heading wherever gravity was weighted down (manoeuvres)."),
+       "and let it pull the heading wherever gravity was weighted down (manoeuvres).", mav_id="EKF_YAW_BIAS_SIG"),
     param("ekf_yaw_bias_tau_s", 60.0, "s", 0.1, 1e6, "estimator", "Correlation time of the IMU yaw slow error."),
-    param("ekf_yaw_gate_chi2", 16.0, "-", 0.1, 1000.0, "estimator", "Gate on the yaw innovation (chi-square 1 dof, 4 sigma)."),
+    param("ekf_yaw_gate_chi2", 16.0, "-", 0.1, 1000.0, "estimator", "Gate on the yaw innovation (chi-square 1 dof, 4 sigma).", mav_id="EKF_YAW_GATE"),
     param("ekf_gyro_sigma_rps", 0.003, "rad/s", 1e-6, 10.0, "estimator", "Gyro noise per sample assumed by the filter."),
     param("ekf_acc_sigma_mps2", 0.03, "m/s^2", 1e-4, 10.0, "estimator",
        "Noise of the in-plane specific force assumed by the heading-from-gravity update (sensor "
@@ -98,10 +98,10 @@ ESTIMATOR_SPECS = register((
        "of (|f| - g cos gamma)^2 (the part along gravity, seen in the magnitude, stands for the "
        "part across it). Measured against sitl/plant.py in closed loop: the across part is "
        "0.12-0.31 of the along part in power and correlated over tens of ms (x 2.3-5 on the "
-       "equivalent white noise): 0.6-0.7 on the line and the circle."),
+       "equivalent white noise): 0.6-0.7 on the line and the circle.", mav_id="EKF_ACC_DIST_GN"),
     param("ekf_acc_dist_tau_s", 0.3, "s", 0.01, 100.0, "estimator",
        "Time constant of that running mean."),
-    param("ekf_acc_gate_chi2", 16.0, "-", 0.1, 1000.0, "estimator", "Gate on the gravity-heading innovation (4 sigma)."),
+    param("ekf_acc_gate_chi2", 16.0, "-", 0.1, 1000.0, "estimator", "Gate on the gravity-heading innovation (4 sigma).", mav_id="EKF_ACC_GATE"),
     param("ekf_enc_scale", 1.0, "-", 0.5, 1.5, "estimator",
        "Calibration of the encoder speed r(w1+w2)/2 (sprocket radius error). Track slip is "
        "not in it: that is the slip prior (ekf_slip_*) and state."),
@@ -110,7 +110,7 @@ ESTIMATOR_SPECS = register((
        "~ 0.7 mm/s, plus slip variation)."),
     param("ekf_enc_slip_frac", 0.05, "-", 0.0, 1.0, "estimator",
        "Relative slip uncertainty added to the encoder noise: sigma^2 += (frac v)^2. Wong's law "
-       "gives up to ~7% slip heading up at the set-point pressure."),
+       "gives up to ~7% slip heading up at the set-point pressure.", mav_id="EKF_ENC_SLIP_FR"),
     param("ekf_slip_mean", 0.02, "-", -0.5, 0.5, "estimator",
        "Track slip prior, constant part: the encoders read (1 + i) times the ground speed, "
        "i(psi) = ekf_slip_mean + ekf_slip_sin cos(gamma) sin(psi) + a state (ekf_slip_sigma). "
@@ -122,13 +122,13 @@ ESTIMATOR_SPECS = register((
        "Stationary sigma of the slip state (Gauss-Markov): what the prior misses (turning, "
        "accelerating, pressure)."),
     param("ekf_slip_tau_s", 5.0, "s", 0.01, 1e4, "estimator", "Correlation time of the slip state."),
-    param("ekf_init_pos_sigma_m", 0.1, "m", 1e-4, 100.0, "estimator", "Initial position sigma per axis."),
-    param("ekf_init_psi_sigma_rad", _D(5.0), "rad", 1e-4, 4.0, "estimator", "Initial heading sigma."),
-    param("ekf_init_v_sigma_mps", 0.05, "m/s", 1e-5, 10.0, "estimator", "Initial forward speed sigma."),
-    param("ekf_init_w_sigma_rps", 0.05, "rad/s", 1e-5, 10.0, "estimator", "Initial yaw rate sigma."),
-    param("ekf_init_bias_sigma_rps", 0.01, "rad/s", 1e-6, 1.0, "estimator", "Initial gyro bias sigma."),
-    param("ekf_fail_pos_sigma_m", 0.5, "m", 0.001, 100.0, "estimator", "Position sigma beyond which health is FAILED."),
-    param("ekf_fail_psi_sigma_rad", _D(20.0), "rad", 1e-3, 4.0, "estimator", "Heading sigma beyond which health is FAILED."),
+    param("ekf_init_pos_sigma_m", 0.1, "m", 1e-4, 100.0, "estimator", "Initial position sigma per axis.", mav_id="EKF_INIT_POS"),
+    param("ekf_init_psi_sigma_rad", _D(5.0), "rad", 1e-4, 4.0, "estimator", "Initial heading sigma.", mav_id="EKF_INIT_PSI"),
+    param("ekf_init_v_sigma_mps", 0.05, "m/s", 1e-5, 10.0, "estimator", "Initial forward speed sigma.", mav_id="EKF_INIT_V"),
+    param("ekf_init_w_sigma_rps", 0.05, "rad/s", 1e-5, 10.0, "estimator", "Initial yaw rate sigma.", mav_id="EKF_INIT_W"),
+    param("ekf_init_bias_sigma_rps", 0.01, "rad/s", 1e-6, 1.0, "estimator", "Initial gyro bias sigma.", mav_id="EKF_INIT_BIAS"),
+    param("ekf_fail_pos_sigma_m", 0.5, "m", 0.001, 100.0, "estimator", "Position sigma beyond which health is FAILED.", mav_id="EKF_FAIL_POS"),
+    param("ekf_fail_psi_sigma_rad", _D(20.0), "rad", 1e-3, 4.0, "estimator", "Heading sigma beyond which health is FAILED.", mav_id="EKF_FAIL_PSI"),
     param("ekf_nis_tau_s", 1.0, "s", 0.01, 100.0, "estimator",
        "Time constant of the heading consistency monitor (running mean of the gravity heading's "
        "normalised squared innovation, 1 when consistent)."),
@@ -136,66 +136,66 @@ ESTIMATOR_SPECS = register((
        "Health DEGRADED ('heading') while that running mean exceeds this: the heading "
        "references and the gyro disagree (a gyro bias step, a magnetised or bumped IMU)."),
     param("ekf_gyro_check_s", 2.0, "s", 0.1, 100.0, "estimator",
-       "Window of the gyro consistency check (integrated gyro against the heading from gravity)."),
+       "Window of the gyro consistency check (integrated gyro against the heading from gravity).", mav_id="EKF_GYR_CHK_S"),
     param("ekf_gyro_check_avg", 20, "-", 1, 10000, "estimator",
-       "Samples averaged at each end of the window."),
+       "Samples averaged at each end of the window.", mav_id="EKF_GYR_CHK_AVG"),
     param("ekf_gyro_check_rad", 0.015, "rad", 1e-4, 3.2, "estimator",
        "Floor on the drift over the window that makes the gyro inconsistent (0.015 rad in "
-       "1.8 s: a bias error of 0.008 rad/s)."),
+       "1.8 s: a bias error of 0.008 rad/s).", mav_id="EKF_GYR_CHK_RAD"),
     param("ekf_gyro_check_sigma", 4.0, "-", 0.5, 100.0, "estimator",
-       "Gyro check threshold in sigmas of the drift the filter expects."),
+       "Gyro check threshold in sigmas of the drift the filter expects.", mav_id="EKF_GYR_CHK_SIG"),
     param("ekf_gyro_check_corr", 10.0, "-", 1.0, 1000.0, "estimator",
        "Inflation of the averaged gravity-heading noise in the gyro check for its correlation "
-       "(tens of ms against 10 ms samples: 2-5; margin for manoeuvres)."),
+       "(tens of ms against 10 ms samples: 2-5; margin for manoeuvres).", mav_id="EKF_GYR_CHK_CORR"),
     param("ekf_gyro_fail_rps", 0.5, "rad/s", 0.01, 100.0, "estimator",
        "Gyro plainly wrong (health FAILED 'gyro', the gyro out of the filter): the heading it "
        "integrates parts from the heading from gravity faster than this over ekf_gyro_fail_s. "
        "Chosen: 100x the turn-on bias sigma (0.005 rad/s), twice the fastest turn of the shipped "
        "scenarios (0.25 rad/s on the paper circle); smaller steps are the slow check's (DEGRADED, "
-       "bias re-learned)."),
+       "bias re-learned).", mav_id="EKF_GYR_FAIL_RPS"),
     param("ekf_gyro_fail_s", 0.2, "s", 0.02, 10.0, "estimator",
        "Sliding window of that check. Chosen: a 10 rad/s step crosses the threshold within "
-       "3-4 samples; the gravity heading's noise over it stays a fraction of the 0.1 rad floor."),
+       "3-4 samples; the gravity heading's noise over it stays a fraction of the 0.1 rad floor.", mav_id="EKF_GYR_FAIL_S"),
     param("ekf_gyro_fail_sigma", 10.0, "-", 1.0, 1000.0, "estimator",
        "That threshold is also at least this many sigmas of the two gravity headings it "
        "compares (their noise grows with the unmodelled acceleration in manoeuvres). Chosen: "
-       "'plainly' wrong, far beyond the gate's 4 sigma."),
+       "'plainly' wrong, far beyond the gate's 4 sigma.", mav_id="EKF_GYR_FAIL_SIG"),
     param("ekf_gyro_fail_n", 3, "-", 1, 1000, "estimator",
        "Consecutive gravity samples beyond the threshold before the gyro has failed (one bumped "
-       "accelerometer sample is not a gyro fault). 30 ms at 100 Hz."),
+       "accelerometer sample is not a gyro fault). 30 ms at 100 Hz.", mav_id="EKF_GYR_FAIL_N"),
     param("ekf_gyro_out_gate_rps", 1.5, "rad/s", 0.01, 100.0, "estimator",
        "The output predictor skips a gyro sample further than this from the filter's yaw rate "
        "(a gyro failing, before the gross check has its ekf_gyro_fail_n samples). Chosen: 2.5x "
        "the largest such difference of the shipped scenarios on the plant (0.59 rad/s; 99.9% "
-       "under 0.51), so it never acts on a sound gyro."),
+       "under 0.51), so it never acts on a sound gyro.", mav_id="EKF_GYR_OUT_GATE"),
     param("ekf_gyro_fail_clear_s", 2.0, "s", 0.0, 1000.0, "estimator",
-       "The gyro is taken back once it has agreed with gravity this long (a transient). Chosen."),
+       "The gyro is taken back once it has agreed with gravity this long (a transient). Chosen.", mav_id="EKF_GYR_FAIL_CLR"),
     param("ekf_odo_check_s", 4.0, "s", 0.5, 1000.0, "estimator",
        "Window of the UWB-against-encoders check: the displacement of the fused UWB fixes against "
        "the encoders' dead reckoning (health FAILED 'position'). Chosen: long enough for the "
-       "averaged fixes' noise (3 cm) to be small against a robot's 0.2 m at 0.055 m/s."),
+       "averaged fixes' noise (3 cm) to be small against a robot's 0.2 m at 0.055 m/s.", mav_id="EKF_ODO_CHK_S"),
     param("ekf_odo_check_avg", 5, "-", 1, 1000, "estimator",
-       "Fused UWB fixes averaged at each end of that window (0.1 s at the tag's 50 Hz)."),
+       "Fused UWB fixes averaged at each end of that window (0.1 s at the tag's 50 Hz).", mav_id="EKF_ODO_CHK_AVG"),
     param("ekf_odo_fail_m", 0.15, "m", 0.001, 100.0, "estimator",
        "Floor of the disagreement over the window that makes UWB and the encoders inconsistent "
        "(a stuck encoder at 0.055 m/s: 0.22 m in 4 s; outlier bursts are rejected fixes and do "
-       "not count). Chosen."),
+       "not count). Chosen.", mav_id="EKF_ODO_FAIL_M"),
     param("ekf_odo_fail_frac", 0.5, "-", 0.0, 10.0, "estimator",
        "Plus this fraction of the dead-reckoned distance: the track slip the prior and state "
        "miss (measured on the plant: the PID weaving up the wall drives its tracks 40% faster "
-       "than the ground, 0.6 of the threshold at 0.25; all shipped scenarios under 0.5 of it)."),
+       "than the ground, 0.6 of the threshold at 0.25; all shipped scenarios under 0.5 of it).", mav_id="EKF_ODO_FAIL_FR"),
     param("ekf_odo_fail_sigma", 4.0, "-", 1.0, 1000.0, "estimator",
        "The threshold is also at least this many sigmas of the averaged fixes' noise (with "
-       "ekf_uwb_sigma_m: 3 cm, below the floor)."),
+       "ekf_uwb_sigma_m: 3 cm, below the floor).", mav_id="EKF_ODO_FAIL_SIG"),
     param("ekf_uwb_fail_resets", 2, "-", 1, 1000, "estimator",
        "This many position resets to UWB (each after ekf_uwb_reset_s of nothing but rejected "
        "fixes) within ekf_uwb_fail_window_s: UWB and the dead reckoning keep parting, FAILED "
-       "'position'. One reset is a multipath spell; two in a row are not noise."),
+       "'position'. One reset is a multipath spell; two in a row are not noise.", mav_id="EKF_UWB_FAIL_RST"),
     param("ekf_uwb_fail_window_s", 10.0, "s", 1.0, 1e4, "estimator",
-       "Window of that count."),
+       "Window of that count.", mav_id="EKF_UWB_FAIL_WIN"),
     param("ekf_baro_freeze_n", 25, "-", 2, 100000, "estimator",
        "This many identical consecutive dp samples flag the gauge as frozen (noise at the Pa "
-       "level makes exact repeats rare)."),
+       "level makes exact repeats rare).", mav_id="EKF_BARO_FRZ_N"),
 ))
 
 

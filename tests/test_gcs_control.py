@@ -109,7 +109,7 @@ def test_only_the_station_that_armed_commands_while_armed(make_companion):
     out.clear()
     b.deliver(b.mav.mission_clear_all_encode(1, 1))
     b.deliver(b.mav.mission_count_encode(1, 1, 5))
-    b.deliver(b.mav.param_set_encode(1, 1, b"Kx", 0.1, ml.MAV_PARAM_TYPE_REAL32))
+    b.deliver(b.mav.param_set_encode(1, 1, b"CTRL_KX", 0.1, ml.MAV_PARAM_TYPE_REAL32))
     b.deliver(b.mav.set_mode_encode(1, 1, 15))
     acks = [m.type for m in out if m.get_type() == "MISSION_ACK"]
     assert acks == [ml.MAV_MISSION_DENIED] * 2
@@ -118,13 +118,13 @@ def test_only_the_station_that_armed_commands_while_armed(make_companion):
     assert app.armed and app.mode is modes.HOLD and app.items == items and app.params == p
     # reads stay open
     assert b.command(ml.MAV_CMD_REQUEST_MESSAGE, ml.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == ml.MAV_RESULT_ACCEPTED
-    b.deliver(b.mav.param_request_read_encode(1, 1, b"Kx", -1))
+    b.deliver(b.mav.param_request_read_encode(1, 1, b"CTRL_KX", -1))
     b.deliver(b.mav.mission_request_list_encode(1, 1))
     types = {m.get_type() for m in out}
     assert {"PARAM_VALUE", "MISSION_COUNT", "AUTOPILOT_VERSION"} <= types
     # the station in control commands; once disarmed, the other may arm
     assert a.command(ml.MAV_CMD_DO_SET_MODE, 1, 10) == ml.MAV_RESULT_ACCEPTED and app.mode is modes.AUTO
-    a.deliver(a.mav.param_set_encode(1, 1, b"Kx", 0.6, ml.MAV_PARAM_TYPE_REAL32))
+    a.deliver(a.mav.param_set_encode(1, 1, b"CTRL_KX", 0.6, ml.MAV_PARAM_TYPE_REAL32))
     assert app.params.Kx == pytest.approx(0.6)
     assert a.command(ARM, 0) == ml.MAV_RESULT_ACCEPTED and not app.armed
     assert b.command(ARM, 1) == ml.MAV_RESULT_ACCEPTED and app.vehicle.control.owner == 254
@@ -174,7 +174,7 @@ def test_second_station_denied_over_udp():
             assert ack.result == ml.MAV_RESULT_DENIED
             denied = app.vehicle.stats["denied"]
             b.mav.mission_clear_all_send(1, 1)
-            b.mav.param_set_send(1, 1, b"Kx", 0.1, ml.MAV_PARAM_TYPE_REAL32)
+            b.mav.param_set_send(1, 1, b"CTRL_KX", 0.1, ml.MAV_PARAM_TYPE_REAL32)
             b.drain(0.3)
             assert app.vehicle.stats["denied"] == denied + 2
             assert app.armed and app.mode is modes.HOLD and app.params.Kx == Params().Kx

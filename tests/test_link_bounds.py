@@ -39,7 +39,7 @@ def _arrived(app, timeout=2.0) -> None:
 
 def _frames(n, sysid=200):
     mav = ml.MAVLink(None, sysid, 190)
-    return [mav.param_request_read_encode(1, 1, b"Ks", -1).pack(mav) for _ in range(n)]
+    return [mav.param_request_read_encode(1, 1, b"SUCT_KS", -1).pack(mav) for _ in range(n)]
 
 
 def test_oversized_datagram_dropped_without_parsing(make_companion, manual_clock):

@@ -147,8 +147,8 @@ def _flood_frames(n: int, replay: list[bytes]) -> list[bytes]:
                 mav.command_long_encode(1, 1, ml.MAV_CMD_DO_SET_MODE, 0, 1, 10, 0, 0, 0, 0, 0),
                 mav.mission_clear_all_encode(1, 1), mav.mission_count_encode(1, 1, 3),
                 mav.mission_item_int_encode(1, 1, 0, 3, 16, 0, 1, 0, 0, 0, 0, 473977420, 85455940, 0),
-                mav.param_set_encode(1, 1, b"Kx", 0.1, ml.MAV_PARAM_TYPE_REAL32),
-                mav.param_set_encode(1, 1, b"Ks", 3.0, ml.MAV_PARAM_TYPE_REAL32),
+                mav.param_set_encode(1, 1, b"CTRL_KX", 0.1, ml.MAV_PARAM_TYPE_REAL32),
+                mav.param_set_encode(1, 1, b"SUCT_KS", 3.0, ml.MAV_PARAM_TYPE_REAL32),
                 mav.set_mode_encode(1, 1, 10), mav.setup_signing_encode(1, 1, [7] * 32, 1),
                 mav.heartbeat_encode(ml.MAV_TYPE_GCS, 8, 0, 0, 0))
         if replay and i % 10 == 9:
@@ -177,10 +177,10 @@ def test_unsigned_and_wrongly_signed_messages_are_not_acted_on(tmp_path):
     try:
         # a signed PARAM_SET is acted on, and its frame replayed later is not
         good = Packer(key=KEY, link_id=9)
-        replay = [good.frame(good.mav.param_set_encode(1, 1, b"Kx", 0.9, ml.MAV_PARAM_TYPE_REAL32))]
+        replay = [good.frame(good.mav.param_set_encode(1, 1, b"CTRL_KX", 0.9, ml.MAV_PARAM_TYPE_REAL32))]
         sock.sendto(replay[0], ("127.0.0.1", port))
         _until(lambda: app.params.Kx == pytest.approx(0.9), 2.0)
-        gcs.mav.param_set_send(1, 1, b"Kx", 0.56, ml.MAV_PARAM_TYPE_REAL32)
+        gcs.mav.param_set_send(1, 1, b"CTRL_KX", 0.56, ml.MAV_PARAM_TYPE_REAL32)
         _until(lambda: app.params.Kx == pytest.approx(0.56), 2.0)
         before, rejected0 = app.params, app.vehicle.signing.rejected
         frames = _flood_frames(10_500, replay)
@@ -254,10 +254,9 @@ def test_mavproxy_signing_module_flies_a_signed_session(tmp_path):
             mpx.send("mode AUTO")
             mpx.expect("DO_SET_MODE: ACCEPTED", 5.0)
             wait_for(lambda: app.mode.name == "AUTO" and app.plan is not None, 3.0)
-            # MAVProxy's ``param set`` looks names up upper-cased (ArduPilot's are) and refuses
-            # 'Kx' itself; ``param load`` sends PARAM_SET 'KX', which the vehicle resolves
+            # a parameter file in MAVProxy's format, by the MAVLink id
             parm = tmp_path / "kx.parm"
-            parm.write_text("Kx 0.61\n")
+            parm.write_text("CTRL_KX 0.61\n")
             mpx.send(f"param load {parm}")
             wait_for(lambda: abs(app.params.Kx - 0.61) < 1e-6, 5.0)
             mpx.expect("waypoint 2", 10.0)  # it drives: progress reaches MAVProxy, signed

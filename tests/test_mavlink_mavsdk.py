@@ -76,15 +76,15 @@ def test_mission_upload_arm_start_progress_to_completion(sdk):
 def test_param_get_set(sdk):
     app, system, _ = sdk
     prm = Param(system)
-    assert prm.get_param_float("Kx") == pytest.approx(app.params.Kx, rel=1e-6)
-    prm.set_param_float("Kx", 0.61)
+    assert prm.get_param_float("CTRL_KX") == pytest.approx(app.params.Kx, rel=1e-6)
+    prm.set_param_float("CTRL_KX", 0.61)
     assert app.params.Kx == pytest.approx(0.61)
-    assert prm.get_param_int("mis_max_items") == 500
-    prm.set_param_int("mis_max_items", 400)
+    assert prm.get_param_int("MIS_MAX_ITEMS") == 500
+    prm.set_param_int("MIS_MAX_ITEMS", 400)
     assert app.params.mis_max_items == 400
     # refused with PARAM_ERROR: MAVSDK names the reason at once (it said TIMEOUT after retries)
     with pytest.raises(Exception, match="VALUE_OUT_OF_RANGE"):
-        prm.set_param_float("Ks", 99.0)
+        prm.set_param_float("SUCT_KS", 99.0)
     assert app.params.Ks == Params().Ks
 
 
@@ -98,7 +98,7 @@ def test_every_exposed_parameter_reads_choices_included(sdk):
     got = {p.name for p in allp.int_params} | {p.name for p in allp.float_params}
     assert got == {param_id_of(s.name) for s in EXPOSED}
     spec = next(s for s in EXPOSED if s.name == "fs_gcs_action")
-    assert prm.get_param_int("fs_gcs_action") == spec.choices.index(app.params.fs_gcs_action)
+    assert prm.get_param_int("FS_GCS_ACTION") == spec.choices.index(app.params.fs_gcs_action)
 
 
 def test_mission_raw_local_frame(sdk):

@@ -168,10 +168,10 @@ def test_qgc_connect_upload_and_start(qgc):
     pv = q.timed("PARAM_REQUEST_READ by index", "PARAM_VALUE", PARAM_GAP_S, lambda m: m.param_index == 7,
                  lambda: q.mav.param_request_read_send(1, 1, b"", 7))
     assert pv.param_id == seen[7]
-    pv = q.timed("PARAM_REQUEST_READ by name", "PARAM_VALUE", PARAM_GAP_S, lambda m: m.param_id == "Kx",
-                 lambda: q.mav.param_request_read_send(1, 1, b"Kx", -1))
-    pv2 = q.timed("PARAM_SET echo", "PARAM_VALUE", PARAM_GAP_S, lambda m: m.param_id == "Kx",
-                  lambda: q.mav.param_set_send(1, 1, b"Kx", pv.param_value, pv.param_type))
+    pv = q.timed("PARAM_REQUEST_READ by name", "PARAM_VALUE", PARAM_GAP_S, lambda m: m.param_id == "CTRL_KX",
+                 lambda: q.mav.param_request_read_send(1, 1, b"CTRL_KX", -1))
+    pv2 = q.timed("PARAM_SET echo", "PARAM_VALUE", PARAM_GAP_S, lambda m: m.param_id == "CTRL_KX",
+                  lambda: q.mav.param_set_send(1, 1, b"CTRL_KX", pv.param_value, pv.param_type))
     assert pv2.param_value == pytest.approx(pv.param_value)
 
     # --- mission, fence, rally downloads (empty vehicle; the fence is the wall) ---------

@@ -176,13 +176,13 @@ def test_param_list_complete_with_indices(vehicle):
 @pytest.mark.process
 def test_param_read_by_name_and_index(vehicle):
     _, gcs, _, _ = vehicle
-    gcs.mav.param_request_read_send(1, 1, b"Kx", -1)
-    m = gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "Kx")
+    gcs.mav.param_request_read_send(1, 1, b"CTRL_KX", -1)
+    m = gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "CTRL_KX")
     assert m.param_value == pytest.approx(Params().Kx, rel=1e-6)
     idx = m.param_index
     gcs.mav.param_request_read_send(1, 1, b"", idx)
     m2 = gcs.wait("PARAM_VALUE", cond=lambda m: m.param_index == idx)
-    assert m2.param_id == "Kx"
+    assert m2.param_id == "CTRL_KX"
     long_name = "setpoint_rate_limit_pa_s"
     pid = param_id_of(long_name)
     gcs.mav.param_request_read_send(1, 1, pid.encode(), -1)
@@ -192,34 +192,37 @@ def test_param_read_by_name_and_index(vehicle):
 @pytest.mark.process
 def test_param_set_echo_persist_and_refusal(vehicle):
     app, gcs, _, pfile = vehicle
-    gcs.mav.param_set_send(1, 1, b"Ks", 2.5, ml.MAV_PARAM_TYPE_REAL32)
-    m = gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "Ks")
+    gcs.mav.param_set_send(1, 1, b"SUCT_KS", 2.5, ml.MAV_PARAM_TYPE_REAL32)
+    m = gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "SUCT_KS")
     assert m.param_value == pytest.approx(2.5)
     assert app.params.Ks == 2.5
     assert json.loads(pfile.read_text())["Ks"] == 2.5
     # out of range: refused, echo of the old value and a STATUSTEXT saying why
     gcs.drain()
-    gcs.mav.param_set_send(1, 1, b"Ks", 50.0, ml.MAV_PARAM_TYPE_REAL32)
-    m = gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "Ks")
+    gcs.mav.param_set_send(1, 1, b"SUCT_KS", 50.0, ml.MAV_PARAM_TYPE_REAL32)
+    m = gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "SUCT_KS")
     assert m.param_value == pytest.approx(2.5)
-    st = gcs.wait("STATUSTEXT", cond=lambda m: "Ks" in m.text)
+    st = gcs.wait("STATUSTEXT", cond=lambda m: "SUCT_KS" in m.text)
     assert st is not None and "above" in st.text
     # NaN refused too
-    gcs.mav.param_set_send(1, 1, b"Ks", math.nan, ml.MAV_PARAM_TYPE_REAL32)
-    m = gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "Ks")
+    gcs.mav.param_set_send(1, 1, b"SUCT_KS", math.nan, ml.MAV_PARAM_TYPE_REAL32)
+    m = gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "SUCT_KS")
     assert m.param_value == pytest.approx(2.5)
     # an integer and a choice (C-cast with the ArduPilot identity)
-    gcs.mav.param_set_send(1, 1, b"mis_retries", 7.0, ml.MAV_PARAM_TYPE_INT32)
-    m = gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "mis_retries")
+    gcs.mav.param_set_send(1, 1, b"MIS_RETRIES", 7.0, ml.MAV_PARAM_TYPE_INT32)
+    m = gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "MIS_RETRIES")
     assert m.param_value == 7.0 and m.param_type == ml.MAV_PARAM_TYPE_INT32
-    gcs.mav.param_set_send(1, 1, b"controller", 1.0, ml.MAV_PARAM_TYPE_UINT8)
-    m = gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "controller")
+    gcs.mav.param_set_send(1, 1, b"ctrl_controller", 1.0, ml.MAV_PARAM_TYPE_UINT8)
+    m = gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "CTRL_CONTROLLER")
     assert m.param_value == 1.0 and app.params.controller == "pid"
-    gcs.mav.param_set_send(1, 1, b"controller", 0.0, ml.MAV_PARAM_TYPE_UINT8)
-    gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "controller")
+    gcs.mav.param_set_send(1, 1, b"ctrl_controller", 0.0, ml.MAV_PARAM_TYPE_UINT8)
+    gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "CTRL_CONTROLLER")
     # unknown name
     gcs.mav.param_set_send(1, 1, b"no_such_param", 1.0, ml.MAV_PARAM_TYPE_REAL32)
     assert gcs.wait("STATUSTEXT", cond=lambda m: "no_such_param" in m.text) is not None
+    # a Python name is not an id: the refusal names the id meant
+    gcs.mav.param_set_send(1, 1, b"Kx", 0.6, ml.MAV_PARAM_TYPE_REAL32)
+    assert gcs.wait("STATUSTEXT", cond=lambda m: "CTRL_KX" in m.text) is not None
 
 
 @pytest.mark.process
@@ -228,13 +231,13 @@ def test_estimator_param_is_stored_and_said_to_wait_for_restart(vehicle):
     echoed, and a STATUSTEXT says it takes effect at restart (the parameter file keeps it)."""
     app, gcs, _, pfile = vehicle
     gcs.drain()
-    gcs.mav.param_set_send(1, 1, b"ekf_delay_s", 0.12, ml.MAV_PARAM_TYPE_REAL32)
-    m = gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "ekf_delay_s")
+    gcs.mav.param_set_send(1, 1, b"EKF_DELAY", 0.12, ml.MAV_PARAM_TYPE_REAL32)
+    m = gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "EKF_DELAY")
     assert m.param_value == pytest.approx(0.12) and app.params.ekf_delay_s == pytest.approx(0.12)
-    st = gcs.wait("STATUSTEXT", cond=lambda m: "ekf_delay_s" in m.text)
+    st = gcs.wait("STATUSTEXT", cond=lambda m: "EKF_DELAY" in m.text)
     assert st is not None and "takes effect at restart" in st.text
-    gcs.mav.param_set_send(1, 1, b"ekf_delay_s", 0.1, ml.MAV_PARAM_TYPE_REAL32)
-    gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "ekf_delay_s")
+    gcs.mav.param_set_send(1, 1, b"EKF_DELAY", 0.1, ml.MAV_PARAM_TYPE_REAL32)
+    gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "EKF_DELAY")
 
 
 @pytest.mark.process
@@ -243,15 +246,15 @@ def test_params_persist_across_restart(tmp_path):
     with running_companion(param_file=pfile) as (app, port):
         gcs = Gcs(port)
         gcs.connect()
-        gcs.mav.param_set_send(1, 1, b"Kx", 0.7, ml.MAV_PARAM_TYPE_REAL32)
-        assert gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "Kx") is not None
+        gcs.mav.param_set_send(1, 1, b"CTRL_KX", 0.7, ml.MAV_PARAM_TYPE_REAL32)
+        assert gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "CTRL_KX") is not None
         gcs.close()
     with running_companion(param_file=pfile) as (app, port):
         assert app.params.Kx == 0.7
         gcs = Gcs(port)
         gcs.connect()
-        gcs.mav.param_request_read_send(1, 1, b"Kx", -1)
-        assert gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "Kx").param_value == pytest.approx(0.7)
+        gcs.mav.param_request_read_send(1, 1, b"CTRL_KX", -1)
+        assert gcs.wait("PARAM_VALUE", cond=lambda m: m.param_id == "CTRL_KX").param_value == pytest.approx(0.7)
         gcs.close()
 
 

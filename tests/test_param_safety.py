@@ -75,7 +75,7 @@ def test_ks_floor_and_fan_reach_checked_on_set(make_companion):
     cap = Capture(app)
     p = app.params
     _set(app, "Ks", 1.2)  # below Ks_min = 1.5
-    assert app.params.Ks == p.Ks and "Ks_min" in cap.said[-1]
+    assert app.params.Ks == p.Ks and "SUCT_KS 1.2 is below its floor SUCT_KS_MIN" in cap.said[-1], cap.said
     cap_pa = fan_capacity_pa(p)
     need_at_ks1 = worst_setpoint(p.replace(Ks=1.0))[0]
     too_much = math.ceil(cap_pa / need_at_ks1 * 10) / 10 + 0.1  # just past what the fan can hold

@@ -250,10 +250,11 @@ def test_plant_slower_than_controller_refused():
 def test_describe_table_contains_every_parameter():
     table = describe_table()
     lines = [ln for ln in table.splitlines() if ln.startswith("|")]
-    assert lines[0].startswith("| name | group | default | unit | range |")
+    assert lines[0].startswith("| name | MAVLink id | group | default | unit | range |")
     assert len(lines) == len(SPECS) + 2
     for s in SPECS:
-        assert f"| `{s.name}` | {s.group} |" in table
+        assert f"| `{s.name}` | {f'`{s.mav_id}`' if s.mav_id else '-'} | {s.group} |" in table
+    assert "| `Kx` | `CTRL_KX` | control |" in table and "| `seed` | - | sim |" in table
     assert "flct/pid" in table
 
 

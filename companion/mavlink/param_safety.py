@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 
 from companion.model import RobotModel
-from companion.params import Params, ParamSpec
+from companion.params import Params, ParamSpec, spec
 
 HEADINGS = 72  # every 5 deg
 
@@ -50,7 +50,7 @@ def worst_setpoint(p: Params) -> tuple[float, float]:
 def suction_refusal(old: Params, new: Params, pid: str) -> str | None:
     """Why the set that makes ``new`` of ``old`` would leave the robot short of suction."""
     if new.Ks < new.Ks_min and new.Ks < old.Ks:
-        return f"param set refused: {pid}: Ks {new.Ks:g} is below its floor Ks_min {new.Ks_min:g}"
+        return f"param set refused: {pid} {new.Ks:g} is below its floor {spec('Ks_min').mav_id} {new.Ks_min:g}"
     cap = fan_capacity_pa(new)
     need, at = worst_setpoint(new)
     if need > cap and need > worst_setpoint(old)[0]:

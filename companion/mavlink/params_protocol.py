@@ -1,9 +1,11 @@
 """The MAVLink parameter protocol over the one parameter table (companion/params.py).
 
 - Exposed: every parameter except the SITL-only groups (sensor models, simulation).
-- Ids: MAVLink allows 16 characters; a longer name is sent as its first 11 characters,
-  '_' and 4 hex digits of its CRC-32 (stable, unique, checked at import). ``param_id_of``
-  and ``name_of`` convert.
+- Ids: ArduPilot style, declared with each parameter (``ParamSpec.mav_id``, the rule and the
+  prefixes in common/params.py): upper case, at most 16 characters, grouped by prefix
+  (CTRL_KX, EKF_UWB_SIGMA, FAN_KPF), unique (checked at registration). A read or set finds
+  its id in any case (MAVProxy upper-cases, a script may not). ``param_id_of`` and
+  ``name_of`` convert; the Python names (parameter files, ``--set``) are unchanged.
 - Types: floats REAL32; integers INT32; choices INT32 holding the choice's index (MAVSDK 4
   reads no UINT8 parameter: WRONG_TYPE).
   Integers are encoded byte-wise (the int's bytes in the float field) with the PX4 identity
@@ -25,41 +27,43 @@ import json
 import math
 import os
 import struct
-import zlib
 from pathlib import Path
 from typing import Callable
 
 from pymavlink.dialects.v20 import common as ml
 
+from common.params import MAV_ID_PREFIX
 from companion.mavlink.param_safety import config_refusal, suction_refusal
-from companion.params import Params, ParamSpec, specs
+from companion.params import Params, ParamSpec, spec, specs
 
-HIDDEN_GROUPS = {"sensors", "sim"}
+# the groups that never go over MAVLink (SITL only: sensor models, simulation)
+HIDDEN_GROUPS = {g for g, prefix in MAV_ID_PREFIX.items() if prefix is None}
 MAV_PARAM_TYPE_UINT8, MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32 = (
     ml.MAV_PARAM_TYPE_UINT8, ml.MAV_PARAM_TYPE_INT32, ml.MAV_PARAM_TYPE_REAL32)
 
 
 def param_id_of(name: str) -> str:
-    if len(name) <= 16:
-        return name
-    return f"{name[:11]}_{zlib.crc32(name.encode()) & 0xFFFF:04x}"
+    """The MAVLink id of the parameter ``name`` (Python name)."""
+    return spec(name).mav_id
 
 
 # the companion's package holds every parameter a robot has (companion/__init__.py)
 EXPOSED: tuple[ParamSpec, ...] = tuple(s for s in specs() if s.group not in HIDDEN_GROUPS)
-_ID_TO_SPEC = {param_id_of(s.name): s for s in EXPOSED}
-assert len(_ID_TO_SPEC) == len(EXPOSED), "parameter id collision"
+assert all(s.mav_id for s in EXPOSED), "an exposed parameter without a MAVLink id"
 _INDEX = {s.name: k for k, s in enumerate(EXPOSED)}
-# MAVProxy upper-cases the names it sets (ArduPilot's are upper case): an id is also found
-# by its upper case where that is unique
-_UPPER: dict[str, ParamSpec | None] = {}
-for _s in EXPOSED:
-    _UPPER[param_id_of(_s.name).upper()] = None if param_id_of(_s.name).upper() in _UPPER else _s
+_BY_ID = {s.mav_id: s for s in EXPOSED}  # ids are upper case (common/params.py)
 
 
 def name_of(param_id: str) -> str | None:
-    s = _ID_TO_SPEC.get(param_id) or _UPPER.get(param_id.upper())
+    """The parameter (Python name) a MAVLink id names, in any case; None if none."""
+    s = _BY_ID.get(param_id.upper())
     return s.name if s else None
+
+
+def unknown(param_id: str) -> str:
+    """An unknown id, named with the id meant where it is a Python name (Kx: CTRL_KX)."""
+    s = next((s for s in EXPOSED if s.name.lower() == param_id.lower()), None)
+    return f"{param_id!r} is not an id: use {s.mav_id}" if s else f"no parameter {param_id!r}"
 
 
 def mav_type(spec: ParamSpec) -> int:
@@ -150,7 +154,7 @@ class ParamProtocol:
     def _value_msg(self, k: int):
         spec = EXPOSED[k]
         v = getattr(self.store.params, spec.name)
-        return self.mav.param_value_encode(param_id_of(spec.name).encode(), encode(spec, v, self.bytewise),
+        return self.mav.param_value_encode(spec.mav_id.encode(), encode(spec, v, self.bytewise),
                                            mav_type(spec), len(EXPOSED), k)
 
     def handle(self, m) -> bool:
@@ -167,7 +171,7 @@ class ParamProtocol:
                 name = name_of(_pid(m.param_id))
                 k = _INDEX.get(name) if name else None
             if k is None:
-                self.statustext(4, f"param read: no parameter {_pid(m.param_id)!r} / index {m.param_index}")
+                self.statustext(4, f"param read: {unknown(_pid(m.param_id))} / index {m.param_index}")
             else:
                 self.send(self._value_msg(k))
         elif t == "PARAM_SET":
@@ -189,12 +193,12 @@ class ParamProtocol:
         pid = _pid(m.param_id)
         name = name_of(pid)
         if name is None:
-            self.statustext(4, f"param set refused: no parameter {pid!r}")
+            self.statustext(4, f"param set refused: {unknown(pid)}")
             self._error(m, -1, ml.MAV_PARAM_ERROR_DOES_NOT_EXIST)
             return
         k = _INDEX[name]
         spec = EXPOSED[k]
-        why, new = config_refusal(spec, pid), None
+        why, new = config_refusal(spec, spec.mav_id), None
         if why is None:
             try:
                 value = decode(spec, float(m.param_value), self.bytewise)
@@ -204,11 +208,11 @@ class ParamProtocol:
                     value = float(f"{value:.7g}")  # what the float32 on the wire meant
                 old = self.store.params
                 candidate = old.replace(**{name: value})
-                why = suction_refusal(old, candidate, pid)
+                why = suction_refusal(old, candidate, spec.mav_id)
                 if why is None:
                     new = self.store.set(name, value)
             except (ValueError, TypeError, OverflowError) as e:
-                why = f"param set refused: {e}"
+                why = "param set refused: " + str(e).replace(f"parameter {name!r}", spec.mav_id, 1)
         if why:  # PARAM_ERROR (the protocol's refusal, for clients that read it), then the echo
             code = ml.MAV_PARAM_ERROR_PERMISSION_DENIED if not spec.tunable else ml.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE
             self._error(m, k, code)
