@@ -2,6 +2,7 @@
 
     companion [--config FILE] [--set name=value ...] [--link URL] [--param-file PATH]
               [--hardware robot|hil|MODULE:FACTORY] [--speedup N] [--duration S] [--log PATH|off]
+    companion --param-metadata > docs/apm.pdef.xml    the parameter metadata for ground stations
 
 Hardware: ``robot`` (the default) is the robot's own drivers with the estimator
 (companion/hw_robot.py); ``hil`` is a simulator process over MAVLink HIL (companion/hw_hil.py,
@@ -65,6 +66,9 @@ def build_parser(default_hardware: str = DEFAULT_HARDWARE, prog: str = "companio
     ap.add_argument("--log", default=None, metavar="PATH",
                     help="MCAP log of the companion's own view (default logs/companion-<UTC time>.mcap; "
                          "'off' for none)")
+    ap.add_argument("--param-metadata", action="store_true",
+                    help="print the parameter metadata file for ground stations (ArduPilot's apm.pdef.xml "
+                         "format: MAVProxy, QGroundControl; docs/apm.pdef.xml) and exit")
     return ap
 
 
@@ -85,6 +89,10 @@ def _say(sev: str, text: str) -> None:
 def main(argv: list[str] | None = None, *, default_hardware: str = DEFAULT_HARDWARE,
          prog: str = "companion") -> int:
     args = build_parser(default_hardware, prog).parse_args(argv)
+    if args.param_metadata:
+        from companion.mavlink.param_metadata import metadata_xml
+        sys.stdout.write(metadata_xml())
+        return 0
     try:
         params, extra = _load_params(args)
     except (OSError, ValueError, tomllib.TOMLDecodeError) as e:
