@@ -21,11 +21,13 @@ from pathlib import Path
 import pytest
 
 from companion.mavlink.params_protocol import EXPOSED
+from companion.params import Params
 from mavlink_support import running_companion
 from mission import plan as mp
 pytestmark = pytest.mark.process  # every test here talks over loopback UDP or to a subprocess
 
 PLANS = Path(__file__).resolve().parents[1] / "mission" / "plans"
+METADATA = Path(__file__).resolve().parents[1] / "docs" / "apm.pdef.xml"
 
 
 def _mavproxy() -> list[str] | None:
@@ -37,11 +39,13 @@ def _mavproxy() -> list[str] | None:
 
 
 class MavProxy:
-    def __init__(self, port: int, cwd: Path):
+    def __init__(self, port: int, cwd: Path, home: Path | None = None):
         cmd = _mavproxy()
         if cmd is None:
             pytest.skip("mavproxy.py is not installed (pip install MAVProxy)")
         env = dict(os.environ, PYTHONUNBUFFERED="1", MAVLINK20="1")
+        if home is not None:  # MAVProxy's own directory is $HOME/.mavproxy (metadata: Rover.xml)
+            env["HOME"] = str(home)
         self.proc = subprocess.Popen(
             cmd + [f"--master=udpout:127.0.0.1:{port}", "--no-state", "--mav20",
                    "--default-modules=wp,mode,arm,cmdlong,misc,param"],
@@ -170,3 +174,40 @@ def test_wpl_with_bad_item_refused_and_mission_kept(mavproxy_vehicle, tmp_path):
     mpx.expect("outside the wall", 5.0)
     time.sleep(0.3)
     assert mp.same_items(app.items, kept, wire=True)
+
+
+@pytest.mark.slow
+def test_param_show_set_refuse_and_help_by_id(tmp_path):
+    """Issue 13: MAVProxy reads and sets the parameters by their upper-case ids, a set out of
+    range is refused (the value stays, the reason printed), and with the metadata file where
+    MAVProxy looks for a Rover's (~/.mavproxy/Rover.xml) ``param help`` describes them."""
+    home = tmp_path / "home"
+    (home / ".mavproxy").mkdir(parents=True)
+    shutil.copy(METADATA, home / ".mavproxy" / "Rover.xml")
+    with running_companion(speedup=10) as (app, port):
+        mpx = MavProxy(port, tmp_path, home=home)
+        try:
+            mpx.expect(f"Received {len(EXPOSED)} parameters", 15.0)
+            mpx.send("param show CTRL_KX")
+            mpx.expect("CTRL_KX          0.56", 3.0)
+            mpx.send("param set ctrl_kx 0.61")  # MAVProxy upper-cases; the vehicle takes any case
+            wait_for(lambda: abs(app.params.Kx - 0.61) < 1e-6, 5.0)
+            mpx.send("param show CTRL_KX")
+            mpx.expect("CTRL_KX          0.61", 3.0)
+            mpx.send("param set MIS_MAX_ITEMS 400")  # an INT32
+            wait_for(lambda: app.params.mis_max_items == 400, 5.0)
+            mpx.send("param set SUCT_KS 50")  # out of range: refused, the reason in a STATUSTEXT
+            mpx.expect("AP: param set refused: SUCT_KS: 50.0 - is above its physical range [1.0, 10.0]", 5.0)
+            mpx.expect("Failed to set SUCT_KS to 50 (invalid returned value 2.0)", 8.0)
+            assert app.params.Ks == Params().Ks
+            mpx.send("param help CTRL_KX")
+            mpx.expect("CTRL_KX: Longitudinal error gain", 5.0)
+            mpx.expect("Range : 0 50", 2.0)
+            mpx.send("param show FS_GCS_ACTION")  # a choice: its index, named from the metadata
+            mpx.expect("# hold", 3.0)
+            # or any file, named: param set_xml_filepath
+            mpx.send(f"param set_xml_filepath {METADATA}")
+            mpx.send("param help SUCT_KS")
+            mpx.expect("SUCT_KS: Pressure safety factor", 5.0)
+        finally:
+            mpx.close()
