@@ -188,6 +188,10 @@ def test_param_show_set_refuse_and_help_by_id(tmp_path):
         mpx = MavProxy(port, tmp_path, home=home)
         try:
             mpx.expect(f"Received {len(EXPOSED)} parameters", 15.0)
+            n0 = len(mpx.lines)
+            mpx.send("param show *")  # every exposed parameter, by its id
+            shown = lambda: {w[0] for x in mpx.lines[n0:] if (w := x.split(">")[-1].split())}  # noqa: E731
+            wait_for(lambda: {s.mav_id for s in EXPOSED} <= shown(), 5.0)
             mpx.send("param show CTRL_KX")
             mpx.expect("CTRL_KX          0.56", 3.0)
             mpx.send("param set ctrl_kx 0.61")  # MAVProxy upper-cases; the vehicle takes any case
