@@ -81,6 +81,20 @@ class MavProxy:
         raise AssertionError(f"MAVProxy did not print {needle!r} in {timeout} s; output:\n"
                              + "\n".join(self.lines[-40:]))
 
+    def ask(self, text: str, needle: str, timeout: float) -> None:
+        """Send text every second until an answer contains needle."""
+        t0 = time.monotonic()
+        while True:
+            n0 = len(self.lines)
+            self.send(text)
+            try:
+                wait_for(lambda: any(needle in x for x in self.lines[n0:]), 1.0)
+                return
+            except AssertionError:
+                if time.monotonic() - t0 >= timeout:
+                    raise AssertionError(f"MAVProxy did not answer {text!r} with {needle!r} in {timeout} s; "
+                                         "output:\n" + "\n".join(self.lines[-20:])) from None
+
     def close(self):
         try:
             if self.proc.poll() is None:
@@ -196,8 +210,8 @@ def test_param_show_set_refuse_and_help_by_id(tmp_path):
             mpx.expect("CTRL_KX          0.56", 3.0)
             mpx.send("param set ctrl_kx 0.61")  # MAVProxy upper-cases; the vehicle takes any case
             wait_for(lambda: abs(app.params.Kx - 0.61) < 1e-6, 5.0)
-            mpx.send("param show CTRL_KX")
-            mpx.expect("CTRL_KX          0.61", 3.0)
+            # MAVProxy's copy follows the vehicle's echo, which may come after the vehicle took it
+            mpx.ask("param show CTRL_KX", "CTRL_KX          0.61", 5.0)
             mpx.send("param set MIS_MAX_ITEMS 400")  # an INT32
             wait_for(lambda: app.params.mis_max_items == 400, 5.0)
             mpx.send("param set SUCT_KS 50")  # out of range: refused, the reason in a STATUSTEXT
