@@ -149,9 +149,9 @@ def test_wp_load_list_arm_mode_auto(mavproxy_vehicle, tmp_path):
     assert mp.same_items(app.items[1:], expected[1:], wire=True), (app.items, expected)  # 0: home
     assert app.items[0].frame == 0 and app.home_item  # the WPL home line is item 0, not driven
 
+    n0 = len(mpx.lines)  # before the request: the items may be printed before expect returns
     mpx.send("wp list")
     mpx.expect(f"Requesting {len(expected)} waypoints", 3.0)
-    n0 = len(mpx.lines)
     # one printed line per item: "<command> <frame> <lat> <lon> ..."
     wait_for(lambda: sum(1 for x in mpx.lines[n0:] if x.startswith(("16 ", "178 "))) >= len(expected), 3.0)
 
