@@ -10,11 +10,10 @@ lateral speed it must let the robot have). A loop that follows n makes the robot
 H n: with the tuned FLCT gains H ~ 8 rad/m, 5 mm of noise is 2.3 deg of true heading error,
 which is what kept FLCT on the EKF out of the 1 deg band on every circle.
 
-So the lateral error the law acts on is shrunk inside the noise band |ey| < k sigma
-(k = ctrl_noise_sigmas, sigma the estimate's position sigma; parameter noise_band
-on or off): there its slope is
-H_max = theta / sigma (theta = ctrl_noise_heading_deg), so the noise the estimator admits
-costs at most theta of heading. Beyond the band the error grows again at the full slope,
+So, with parameter noise_band on, the lateral error the law acts on is shrunk inside the
+noise band |ey| < k sigma (k = ctrl_noise_sigmas; sigma the estimate's horizontal position
+sigma, StateEstimate.pos_sigma_m): there its slope is H_max = theta / sigma (theta =
+ctrl_noise_heading_deg), so the noise the estimator admits costs at most theta of heading. Beyond the band the error grows again at the full slope,
 continuing from the band's edge: the demand is continuous and its slope is never above the
 law's own, so a real error (the start of a run, a disturbance) is corrected as before, short
 of (H - H_max) k sigma. A gain scaled down inside the band and back up outside it was tried
