@@ -162,10 +162,7 @@ class SensorSuite:
         self.faults += (fault,)
 
     def _fault(self, kind: str, t: float) -> bool:
-        for _, f in self._by_kind[kind]:
-            if f.t_s <= t < f.t_s + f.duration_s:  # Fault.active
-                return True
-        return False
+        return any(f.active(t) for _, f in self._by_kind[kind])
 
     def _push(self, avail: float, rec: Any) -> None:
         heapq.heappush(self._queue, (avail, self._seq, rec))

@@ -6,7 +6,8 @@ base's own best gains for the report's comparison (sitl/report_rules.py).
 
 The shipped PID gains are that search's second best: on the default sensors, as the
 controllers fly aboard; its best slid on heading_down, which the search does not fly; the
-second slides in none of the 21 shipped scenarios (on the EKF and on the truth).
+second slides in none of the 21 shipped scenarios on the EKF, nor on the truth in the five
+checked (paper_straight, paper_circle, exp_straight_006, exp_curve_004, heading_down).
 
 Objective (lower is better), summed over paper_straight, paper_circle, exp_straight_006 and
 exp_curve_004 with the controller on the ideal estimate (estimator=truth) at the defaults
