@@ -66,6 +66,10 @@ class StateEstimate:
     pos_sigma_m: float = 0.0  # 1-sigma horizontal position uncertainty
     psi_sigma_rad: float = 0.0
     vy_mps: float = 0.0  # lateral speed, body y: a turning skid-steered robot slides sideways
+    # what the estimator's model of the tracks does not explain (0 where it has none): the
+    # tracks' slip beyond its prior (-) and the lateral speed beyond the skid turn's (m/s)
+    slip_excess: float = 0.0
+    vy_excess_mps: float = 0.0
 
 
 # --- the simulator's truth (SITL only: a robot has none) --------------------------------------

@@ -372,7 +372,7 @@ class Companion(GuidedDriving):
     def safe_state(self) -> None:
         """Tracks stopped, fan holding (or what it holds now, if more): written before a read that may fail."""
         s, fan_now = self.sample, self.record.fan_rpm if self.record is not None else 0.0
-        self.hw.write(TrackCommand(s.t_s, 0.0, 0.0), self.core.holding_fan_rpm(s.estimate.psi_rad, fan_now))
+        self.hw.write(TrackCommand(s.t_s, 0.0, 0.0), self.core.hold_fan(s.estimate.psi_rad, fan_now))
         self.sample = self.hw.read()
         self.armed = False
         self.plan = None

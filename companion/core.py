@@ -10,7 +10,8 @@ under it behind the Hardware boundary (companion/hardware.py).
 
 Inside, in data-flow order: the drivable reference (companion/drivable.py, the heading a
 skid-steered robot can hold on the path), the trajectory controller (FLCT or PID), then the
-suction controller (companion/suction.py) on the commanded traction. A failsafe that asks
+suction controller (companion/suction.py) on the commanded traction, its set-point raised
+by the grip boost when the tracks slip (companion/grip_boost.py). A failsafe that asks
 for full suction overrides the fan with ``fan_max_rpm``.
 """
 
@@ -83,8 +84,10 @@ class ControlCore:
             cmd, err = self.ctrl.update(est, ref, dp_pa)
             accel = self.ctrl.last_accel_demand
             turning = ref.psi_dot_rps != 0.0
+        self.suction.grip.update(t_s, est)
         fan = self.suction.update(t_s, est.psi_rad, dp_pa, cmd, accel, est.v_mps, turning)
         fan_rpm = self.p.fan_max_rpm if full_suction else fan.fan_rpm
+        self.suction.sent(fan_rpm)  # bumpless: an override is where the fan's ramp goes on from
         return TickRecord(t_s, est, dp_pa, dp_min, ref, err, cmd, fan, fan_rpm)
 
     def holding_fan_rpm(self, psi_rad: float, fan_now_rpm: float = 0.0) -> float:
@@ -92,3 +95,10 @@ class ControlCore:
         set-point's steady fan speed, or what the fan turns now if that is more."""
         sp, _ = self.suction.setpoint(psi_rad)
         return max(self.suction.initial_fan_rpm(sp), min(fan_now_rpm, self.p.fan_max_rpm))
+
+    def hold_fan(self, psi_rad: float, fan_now_rpm: float = 0.0) -> float:
+        """``holding_fan_rpm``, for a command sent outside ``step`` (a safe state): the suction
+        loop goes on from it (bumpless, companion/suction.py)."""
+        rpm = self.holding_fan_rpm(psi_rad, fan_now_rpm)
+        self.suction.sent(rpm)
+        return rpm

@@ -14,6 +14,7 @@ from common.params import (Params, ParamSpec, describe_table, param, read_toml, 
 _DP_MIN = "the reading of dp_min, the suction floor every set-point is built on"
 _FS = "a failsafe's action or persistence: what keeps the robot on the wall when something fails"
 _RESTART = "takes effect only at restart"
+_GRIP = "the grip boost only raises suction: nothing remote may lower it"
 
 
 def _check(p: Params) -> None:
@@ -61,6 +62,27 @@ COMPANION_SPECS = register((
        "Reading of dp_min's lengthwise tipping term. 'derived': 6(n-1)/((n+1) l), from the "
        "support-wheel load of eq. 31 times 2n; 'printed': 2(n-1)/((n+1) l) as eq. 32 and 35 "
        "print it. Ours: 'derived'.", ("derived", "printed"), config_only=_DP_MIN, mav_id="SUCT_DPMIN_TIP"),
+    param("grip_boost", "on", "-", None, None, "safety",
+       "Raise the suction set-point when the tracks slip more than the estimator's model "
+       "explains (companion/grip_boost.py); 'off': the paper's set-point. Ours.", ("on", "off"),
+       config_only=_GRIP, mav_id="SUCT_GRIP"),
+    param("grip_slip_ref", 0.10, "-", 0.0, 10.0, "safety",
+       "Track slip beyond the estimator's prior above which the boost rises. Chosen: above the "
+       "0.097 the 21 shipped scenarios reach on the nominal plant.", config_only=_GRIP, mav_id="SUCT_GRIP_SLIP"),
+    param("grip_slip_gain", 5.0, "-", 0.0, 100.0, "safety",
+       "Boost per unit of slip beyond grip_slip_ref. Chosen: 0.1 of slip beyond it is +0.5.",
+       config_only=_GRIP, mav_id="SUCT_GRIP_SLIP_G"),
+    param("grip_vy_ref_mps", 0.010, "m/s", 0.0, 1.0, "safety",
+       "Lateral speed beyond the skid turn's above which the boost rises. Chosen: above the "
+       "nominal plant's 10.6 mm/s peak (start-up turns).", config_only=_GRIP, mav_id="SUCT_GRIP_VY"),
+    param("grip_vy_gain", 50.0, "1/(m/s)", 0.0, 1000.0, "safety",
+       "Boost per m/s of lateral speed beyond grip_vy_ref_mps. Chosen: 10 mm/s beyond it is +0.5.",
+       config_only=_GRIP, mav_id="SUCT_GRIP_VY_G"),
+    param("grip_tau_s", 1.0, "s", 0.01, 60.0, "safety",
+       "Time constant of the low-pass on both slip signals.", config_only=_GRIP, mav_id="SUCT_GRIP_TAU"),
+    param("grip_boost_max", 1.5, "-", 1.0, 10.0, "safety",
+       "Largest boost. Chosen: Ks x 1.5 = 3 held every run of the robustness campaign that slid "
+       "at Ks = 2 (docs/design.md).", config_only=_GRIP, mav_id="SUCT_GRIP_MAX"),
     param("traction_margin", 1.25, "-", 1.0, 10.0, "safety",
        "With pressure_setpoint='traction': factor on the pressure the traction asked now needs "
        "(the paper's Ks = 2 stays on the static conditions). Chosen: covers the one-tick lag "

@@ -62,6 +62,10 @@ ADDITIONS: tuple[Addition, ...] = (
              "the drivable heading's model sideslip and crab are scaled by what the lateral "
              "error says, for a robot heavier or lighter, or a wall more or less slippery, than "
              "the model believes (companion/sideslip_adapt.py)", ("flct", "pid")),
+    Addition("grip boost", "grip_boost", "off",
+             "the suction set-point is raised (up to grip_boost_max times) when the tracks slip "
+             "lengthwise or sideways more than the estimator's model explains, and kept there "
+             "(companion/grip_boost.py)", ("flct", "pid")),
     Addition("noise band", "noise_band", "off",
              "within a few sigmas of the path the lateral error is shrunk so the position "
              "estimate's noise costs at most ctrl_noise_heading_deg of heading "

@@ -18,6 +18,13 @@ The paper's feed-forward Kf p_psi is linear; a centrifugal fan's static pressure
 with n^2, so the feed-forward inverts that. Integration stops while the command is at a
 limit (anti-windup) and the command is rate limited. A falling set-point is rate limited;
 a rising one passes at once.
+
+Bumpless transfer: whatever the fan was last sent (``sent``: the full-suction failsafe's
+fan_max_rpm, a safe state's holding speed) is where the rate limiter goes on from. Without
+it the controller, run but overridden, had rate-limited its own command to 0 rpm against the
+failsafe's high pressure, and on release the fan fell from full speed to that: measured on a
+heavy robot (plant m 1.25x, mu 0.7x) on the paper circle, dp 9186 -> 653 Pa in 0.45 s with
+dp_min 2005, and the robot slid (tests/test_suction.py).
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ from __future__ import annotations
 import math
 
 from common.messages import FanCommand, TrackCommand
+from companion.grip_boost import GripBoost
 from companion.model import RobotModel
 from companion.params import Params
 
@@ -33,24 +41,28 @@ class SuctionController:
     def __init__(self, p: Params, model: RobotModel | None = None) -> None:
         self.p = p
         self.model = model or RobotModel(p)
+        self.grip = GripBoost(p)  # the set-point's multiplier from the tracks' slip (updated by the core)
         self._int = 0.0
         self._e_prev: float | None = None
         self._t_prev: float | None = None
         self._sp: float | None = None
         self._n_cmd: float | None = None
+        self._n_out = math.nan  # this controller's last output, before any override
+        self._int_held = 0.0
 
     def reset(self) -> None:
         self._int, self._e_prev, self._t_prev, self._sp, self._n_cmd = 0.0, None, None, None, None
+        self._n_out, self._int_held = math.nan, 0.0
 
     def setpoint(self, psi: float, track: TrackCommand | None = None, accel_demand: float = 0.0,
                  dp_now: float = 0.0, v: float = 0.0, turning: bool = False) -> tuple[float, float]:
         """(set-point, dp_min) in Pa for heading psi (rad); ``turning``: the reference turns
         (the set-point is then at least the model's turn_floor_pa, parameter
-        turn_pressure_floor)."""
+        turn_pressure_floor); either times the grip boost (companion/grip_boost.py)."""
         sp, dp_min = self._rule(psi, track, accel_demand, dp_now, v)
         if turning:
             sp = max(sp, self.model.turn_floor_pa)
-        return sp, dp_min
+        return sp * self.grip.boost, dp_min
 
     def _rule(self, psi, track, accel_demand, dp_now, v) -> tuple[float, float]:
         p, mdl = self.p, self.model
@@ -68,6 +80,17 @@ class SuctionController:
         # Never below the paper's minimum at a_max; the safety factor on what holds the robot
         # whatever the tracks do (slip, tipping, steering); a margin on the traction asked now.
         return max(dp_min, p.Ks * static, p.traction_margin * need), dp_min
+
+    def sent(self, fan_rpm: float) -> None:
+        """The fan was sent ``fan_rpm`` this period (an override of this controller's output,
+        or its output): the rate limiter goes on from there, and under an override the
+        integrator keeps what it held before this period (no windup against the override's
+        pressure: 4 s of full suction had wound it down to a fan command of 9000 rpm at
+        the set-point, where 19700 holds it)."""
+        n = min(max(fan_rpm, 0.0), self.p.fan_max_rpm)
+        if n != self._n_out:
+            self._int = self._int_held
+        self._n_cmd = n
 
     def initial_fan_rpm(self, setpoint_pa: float) -> float:
         return min(math.sqrt(max(setpoint_pa, 0.0) / self.p.fan_k_pa_per_rpm2), self.p.fan_max_rpm)
@@ -90,11 +113,17 @@ class SuctionController:
         n_ff = p.fan_ff * math.sqrt(max(sp, 0.0) / p.fan_k_pa_per_rpm2)
         n_unint = n_ff + p.fan_Kpf * e + p.fan_Kdf * de
         n_try = n_unint + p.fan_Kif * (self._int + e * dt)
+        self._int_held = self._int  # what ``sent`` restores if this period's output is overridden
         if 0.0 < n_try < p.fan_max_rpm or (n_try >= p.fan_max_rpm and e < 0) or (n_try <= 0 and e > 0):
             self._int += e * dt
         n = min(max(n_unint + p.fan_Kif * self._int, 0.0), p.fan_max_rpm)
         if self._n_cmd is not None:
             step = p.fan_rate_limit_rpm_s * dt
-            n = min(max(n, self._n_cmd - step), self._n_cmd + step)
-        self._n_cmd = n
+            n_pid, n = n, min(max(n, self._n_cmd - step), self._n_cmd + step)
+            if (n > n_pid and e < 0) or (n < n_pid and e > 0):
+                # The rate limit is a limit too: no integration into it. Coming down from full
+                # suction at 20000 rpm/s the integrator had taken -2335 Pa s (-18700 rpm) in
+                # 0.8 s, and the fan fell past the set-point to a third of dp_min.
+                self._int = self._int_held
+        self._n_cmd = self._n_out = n
         return FanCommand(t_s, n, sp, dp_min)

@@ -802,6 +802,40 @@
           <value code="1">printed</value>
         </values>
       </param>
+      <param humanName="Raise the suction set-point when the tracks slip more than..." name="SUCT_GRIP" documentation="Raise the suction set-point when the tracks slip more than the estimator's model explains (companion/grip_boost.py); 'off': the paper's set-point. Ours. Parameter file and --set: grip_boost. Read-only over MAVLink: the grip boost only raises suction: nothing remote may lower it." user="Advanced">
+        <field name="ReadOnly">True</field>
+        <values>
+          <value code="0">on</value>
+          <value code="1">off</value>
+        </values>
+      </param>
+      <param humanName="Track slip beyond the estimator's prior above which the..." name="SUCT_GRIP_SLIP" documentation="Track slip beyond the estimator's prior above which the boost rises. Chosen: above the 0.097 the 21 shipped scenarios reach on the nominal plant. Parameter file and --set: grip_slip_ref. Read-only over MAVLink: the grip boost only raises suction: nothing remote may lower it." user="Advanced">
+        <field name="Range">0 10</field>
+        <field name="ReadOnly">True</field>
+      </param>
+      <param humanName="Boost per unit of slip beyond grip_slip_ref" name="SUCT_GRIP_SLIP_G" documentation="Boost per unit of slip beyond grip_slip_ref. Chosen: 0.1 of slip beyond it is +0.5. Parameter file and --set: grip_slip_gain. Read-only over MAVLink: the grip boost only raises suction: nothing remote may lower it." user="Advanced">
+        <field name="Range">0 100</field>
+        <field name="ReadOnly">True</field>
+      </param>
+      <param humanName="Lateral speed beyond the skid turn's above which the boost..." name="SUCT_GRIP_VY" documentation="Lateral speed beyond the skid turn's above which the boost rises. Chosen: above the nominal plant's 10.6 mm/s peak (start-up turns). Parameter file and --set: grip_vy_ref_mps. Read-only over MAVLink: the grip boost only raises suction: nothing remote may lower it." user="Advanced">
+        <field name="Units">m/s</field>
+        <field name="Range">0 1</field>
+        <field name="ReadOnly">True</field>
+      </param>
+      <param humanName="Boost per m/s of lateral speed beyond grip_vy_ref_mps" name="SUCT_GRIP_VY_G" documentation="Boost per m/s of lateral speed beyond grip_vy_ref_mps. Chosen: 10 mm/s beyond it is +0.5. Parameter file and --set: grip_vy_gain. Read-only over MAVLink: the grip boost only raises suction: nothing remote may lower it." user="Advanced">
+        <field name="Units">1/(m/s)</field>
+        <field name="Range">0 1000</field>
+        <field name="ReadOnly">True</field>
+      </param>
+      <param humanName="Time constant of the low-pass on both slip signals" name="SUCT_GRIP_TAU" documentation="Time constant of the low-pass on both slip signals. Parameter file and --set: grip_tau_s. Read-only over MAVLink: the grip boost only raises suction: nothing remote may lower it." user="Advanced">
+        <field name="Units">s</field>
+        <field name="Range">0.01 60</field>
+        <field name="ReadOnly">True</field>
+      </param>
+      <param humanName="Largest boost" name="SUCT_GRIP_MAX" documentation="Largest boost. Chosen: Ks x 1.5 = 3 held every run of the robustness campaign that slid at Ks = 2 (docs/design.md). Parameter file and --set: grip_boost_max. Read-only over MAVLink: the grip boost only raises suction: nothing remote may lower it." user="Advanced">
+        <field name="Range">1 10</field>
+        <field name="ReadOnly">True</field>
+      </param>
       <param humanName="With pressure_setpoint='traction': factor on the pressure..." name="SUCT_TRAC_MARGIN" documentation="With pressure_setpoint='traction': factor on the pressure the traction asked now needs (the paper's Ks = 2 stays on the static conditions). Chosen: covers the one-tick lag of the asked forces and a 20% error in mu. Parameter file and --set: traction_margin." user="Standard">
         <field name="Range">1 10</field>
       </param>

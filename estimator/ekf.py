@@ -234,7 +234,7 @@ class Estimator:
         h, _ = self.health()
         self._out = StateEstimate(t_end, X, Y, wrap_pi(psi), v, w, h,
                                   math.sqrt(0.5 * (P[IX, IX] + P[IY, IY])), math.sqrt(P[IPSI, IPSI]),
-                                  vy)
+                                  vy, float(x[IS]), float(x[IVY]))
 
     def estimate(self) -> StateEstimate:
         if self._out is None:

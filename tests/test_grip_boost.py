@@ -1,0 +1,110 @@
+"""The grip boost (companion/grip_boost.py): the set-point raised when the tracks slip, and
+the suction loop's bumpless return from a full-suction override (companion/suction.py)."""
+
+import math
+
+import pytest
+
+from common.messages import Health, StateEstimate
+from companion.grip_boost import GripBoost
+from companion.model import RobotModel
+from companion.params import Params
+from companion.suction import SuctionController
+from sitl import scenario
+from sitl.plant import Plant
+from sitl.runner import run
+
+
+def _est(t, slip=0.0, vy=0.0, health=Health.OK):
+    return StateEstimate(t, 0.0, 0.0, 0.0, 0.1, 0.0, health, slip_excess=slip, vy_excess_mps=vy)
+
+
+def _feed(g, t0, n, **kw):
+    for k in range(n):
+        g.update(t0 + k * 0.01, _est(t0 + k * 0.01, **kw))
+    return t0 + n * 0.01
+
+
+def test_boost_rises_with_slip_beyond_its_reference_and_never_falls():
+    p = Params()
+    g = GripBoost(p)
+    t = _feed(g, 0.0, 500, slip=0.09, vy=0.009)  # below both references: nothing
+    assert g.boost == 1.0
+    t = _feed(g, t, 1000, slip=0.2)  # 10 s at 0.1 beyond the reference: 1 + 5 x 0.1
+    assert g.boost == pytest.approx(1.5, abs=1e-3)
+    _feed(g, t, 1000)  # the slip gone: the boost is kept
+    assert g.boost == pytest.approx(1.5, abs=1e-3)
+    g2 = GripBoost(p)
+    _feed(g2, 0.0, 1000, vy=-0.014)  # sideways, either sign: 1 + 50 x 0.004
+    assert g2.boost == pytest.approx(1.2, abs=1e-3)
+    g3 = GripBoost(p)
+    _feed(g3, 0.0, 1000, slip=5.0, vy=1.0)
+    assert g3.boost == p.grip_boost_max
+
+
+def test_boost_ignores_a_degraded_estimate_and_can_be_off():
+    g = GripBoost(Params())
+    _feed(g, 0.0, 1000, slip=1.0, health=Health.DEGRADED)
+    assert g.boost == 1.0
+    g = GripBoost(Params().replace(grip_boost="off"))
+    _feed(g, 0.0, 1000, slip=1.0)
+    assert g.boost == 1.0
+
+
+def test_setpoint_is_the_rule_times_the_boost_and_dp_min_is_not():
+    p = Params()
+    sc = SuctionController(p)
+    sp0, dmin0 = sc.setpoint(math.pi / 2)
+    _feed(sc.grip, 0.0, 1000, slip=0.2)
+    sp1, dmin1 = sc.setpoint(math.pi / 2)
+    assert sp1 == pytest.approx(1.5 * sp0, rel=1e-3) and dmin1 == dmin0
+    assert dmin0 == pytest.approx(RobotModel(p).dp_min(math.pi / 2))
+
+
+def test_no_ground_station_can_set_the_boost():
+    from common.params import spec
+    for name in ("grip_boost", "grip_slip_ref", "grip_vy_ref_mps", "grip_boost_max", "grip_tau_s"):
+        assert spec(name).config_only, name
+
+
+def _hold_override_release(sent: bool):
+    """The fan loop on the plant: held at the set-point, 4 s overridden at fan_max_rpm (the
+    full-suction failsafe), then released; the lowest dp after the release."""
+    p = Params()
+    psi = math.pi / 2
+    sc = SuctionController(p)
+    plant = Plant.steady(p, sc.setpoint(psi)[0], psi=psi)
+    low = math.inf
+    for k in range(900):
+        tr = plant.truth()
+        cmd = sc.update(tr.t_s, psi, tr.dp_pa)
+        n = p.fan_max_rpm if 200 <= k < 600 else cmd.fan_rpm
+        if sent:
+            sc.sent(n)
+        plant.step(0.0, 0.0, n, 10)
+        if k >= 600:
+            low = min(low, tr.dp_pa)
+    return low, cmd.setpoint_pa, RobotModel(p).dp_min(psi)
+
+
+def test_release_from_full_suction_does_not_drop_the_pressure():
+    low, sp, dp_min = _hold_override_release(sent=True)
+    assert low > 0.9 * sp > dp_min
+    # what it guards against: the loop, run but overridden, had ramped its own command down
+    # against the override's pressure, and on release the fan fell to it
+    low_unaware, _, _ = _hold_override_release(sent=False)
+    assert low_unaware < dp_min
+
+
+def test_closed_loop_a_heavy_robot_on_a_slippery_wall_holds_with_the_boost():
+    """The robustness campaign's run 305dbc4b: m x1.3, mu x0.79, mu_t x0.77 of the belief, on
+    the EKF: at Ks = 2 alone it slides sideways down the wall."""
+    s = scenario.load("exp_straight_006")
+    p = s.make_params().replace(seed=117997595)
+    plant = {"m": 3.54766, "mu": 0.461405, "mu_t": 0.309856, "K_shear": 0.0123407,
+             "fan_k_pa_per_rpm2": 6.65095e-06, "leak_amp": 0.111588}
+    off = run(s, p.replace(grip_boost="off"), keep_series=False, plant=plant).metrics
+    on = run(s, p, keep_series=False, plant=plant).metrics
+    assert off["slid"]
+    assert not on["slid"] and on["completed"] and on["min_true_margin_pa"] > 0
+    assert on["lateral_rms_tail_m"] < 0.01 and on["heading_rms_tail_deg"] < 1.0
