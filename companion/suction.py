@@ -24,7 +24,8 @@ fan_max_rpm, a safe state's holding speed) is where the rate limiter goes on fro
 it the controller, run but overridden, had rate-limited its own command to 0 rpm against the
 failsafe's high pressure, and on release the fan fell from full speed to that: measured on a
 heavy robot (plant m 1.25x, mu 0.7x) on the paper circle, dp 9186 -> 653 Pa in 0.45 s with
-dp_min 2005, and the robot slid (tests/test_suction.py).
+dp_min 2005, and the robot slid (tests/test_grip_boost.py). The rate limit counts as a limit
+for the anti-windup too.
 """
 
 from __future__ import annotations
@@ -84,9 +85,8 @@ class SuctionController:
     def sent(self, fan_rpm: float) -> None:
         """The fan was sent ``fan_rpm`` this period (an override of this controller's output,
         or its output): the rate limiter goes on from there, and under an override the
-        integrator keeps what it held before this period (no windup against the override's
-        pressure: 4 s of full suction had wound it down to a fan command of 9000 rpm at
-        the set-point, where 19700 holds it)."""
+        integrator keeps what it held before this period (it integrates only while its own
+        output is what the fan gets)."""
         n = min(max(fan_rpm, 0.0), self.p.fan_max_rpm)
         if n != self._n_out:
             self._int = self._int_held
