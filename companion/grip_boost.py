@@ -17,8 +17,9 @@ config-only. The fan saturates at fan_max_rpm if b Ks dp_min is beyond it: the r
 the safe state.
 
 Measured (2-core machine, EKF, tau 1 s; docs/design.md): over the 21 shipped scenarios on the
-nominal plant the two low-passed signals peak at 0.097 and 10.6 mm/s, in the 37 runs of the
-robustness campaign that slid at 0.60 and 23 mm/s; the references 0.10 and 10 mm/s keep the
+nominal plant the two low-passed signals peak at 0.097 and 10.6 mm/s; in the 37 runs that
+slid in the robustness campaign (flown again with the suction loop's bumpless return, without
+the boost) at 0.60 and 23 mm/s; the references 0.10 and 10 mm/s keep the
 nominal runs at b <= 1.03 and would take 33 of the 37 above 1.05 (read off recordings of
 those runs' estimates; the campaign flown with it is in docs/design.md).
 """

@@ -23,7 +23,7 @@ Bumpless transfer: whatever the fan was last sent (``sent``: the full-suction fa
 fan_max_rpm, a safe state's holding speed) is where the rate limiter goes on from. Without
 it the controller, run but overridden, had rate-limited its own command to 0 rpm against the
 failsafe's high pressure, and on release the fan fell from full speed to that: measured on a
-heavy robot (plant m 1.25x, mu 0.7x) on the paper circle, dp 9186 -> 653 Pa in 0.45 s with
+heavy robot (plant m 1.25x, mu 0.72x) on the paper circle, dp 9186 -> 653 Pa in 0.45 s with
 dp_min 2005, and the robot slid (tests/test_grip_boost.py). The rate limit counts as a limit
 for the anti-windup too.
 """

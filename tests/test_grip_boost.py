@@ -97,7 +97,7 @@ def test_release_from_full_suction_does_not_drop_the_pressure():
 
 
 def test_closed_loop_a_heavy_robot_on_a_slippery_wall_holds_with_the_boost():
-    """The robustness campaign's run 305dbc4b: m x1.3, mu x0.79, mu_t x0.77 of the belief, on
+    """The robustness campaign's run 305dbc4b: m x1.30, mu x0.81, mu_t x0.80 of the belief, on
     the EKF: at Ks = 2 alone it slides sideways down the wall."""
     s = scenario.load("exp_straight_006")
     p = s.make_params().replace(seed=117997595)
