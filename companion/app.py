@@ -98,7 +98,7 @@ class Companion(GuidedDriving):
         return self.vehicle.mission
 
     def _build_core(self, p: Params) -> ControlCore:
-        return ControlCore(p, vy_is_measured=getattr(self.hw, "vy_is_measured", False))
+        return ControlCore.on(p, self.hw, getattr(self, "core", None))  # a PARAM_SET: carry the old core
 
     def _log(self, severity: str, text: str) -> None:
         t = self.hw.now()

@@ -45,14 +45,34 @@ class TickRecord:
 class ControlCore:
     """The model, the drivable reference, the trajectory and suction controllers, built from
     one parameter set. ``vy_is_measured``: the estimate's lateral speed is an independent
-    measurement of the sideslip (DrivableReference says why it matters)."""
+    measurement of the sideslip (DrivableReference says why it matters). ``carry``: the core
+    this one replaces after a parameter change; what it learnt of the robot on its wall (the
+    grip boost, the sideslip's scales) and its suction loop (the fan's ramp, the integrator)
+    go on here, so a PARAM_SET neither drops the boost nor lets the fan command jump (a new
+    loop had stepped it 26878 -> 17438 rpm in one tick, boost 1.5 lost). ``fan_rpm``: without
+    ``carry``, the fan command the hardware was last sent (start-up's, robot_devices.py), where
+    the suction loop's ramp starts."""
 
-    def __init__(self, p: Params, *, vy_is_measured: bool = False) -> None:
+    def __init__(self, p: Params, *, vy_is_measured: bool = False, carry: ControlCore | None = None,
+                 fan_rpm: float | None = None) -> None:
         self.p = p
         self.model = RobotModel(p)
         self.ctrl = make_controller(p, self.model)
-        self.suction = SuctionController(p, self.model)
         self.drivable = DrivableReference(self.model, vy_is_measured=vy_is_measured)
+        if carry is not None:
+            self.suction = carry.suction.retuned(p, self.model)
+            self.drivable.learnt_from(carry.drivable)
+        else:
+            self.suction = SuctionController(p, self.model)
+            if fan_rpm is not None:
+                self.suction.sent(fan_rpm)
+
+    @classmethod
+    def on(cls, p: Params, hw, carry: ControlCore | None = None) -> ControlCore:
+        """The core for hardware ``hw`` (its optional vy_is_measured and fan_rpm_sent,
+        companion/hardware.py)."""
+        return cls(p, vy_is_measured=getattr(hw, "vy_is_measured", False), carry=carry,
+                   fan_rpm=getattr(hw, "fan_rpm_sent", None))
 
     def prepare(self, trajectory, defer: bool = False) -> None:
         """Before following a new trajectory: reset the controller's integrators and build

@@ -56,6 +56,12 @@ class DrivableReference:
         self._s0_bias = 0.0  # learnt error of the model's s0 (m), measured minus model
         self.pending = None  # a TableBuilder building the tables outside the tick (sideslip_tables.py)
 
+    def learnt_from(self, old: DrivableReference) -> None:
+        """Go on from what ``old`` learnt of the sideslip (a parameter change rebuilt the core)."""
+        self._s0_bias = old._s0_bias
+        if self.adapt is not None and old.adapt is not None:
+            self.adapt.learnt_from(old.adapt)
+
     def _table(self, v: float, w: float) -> list[float]:
         if v == self._last_vw[0] and w == self._last_vw[1]:  # the same twist as last tick
             return self._last_tab

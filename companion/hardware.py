@@ -45,6 +45,9 @@ class Hardware(Protocol):
     # - vy_is_measured: the estimate's lateral speed is a measurement of the sideslip (a
     #   simulator's oracle, estimator='oracle'), default False (companion/drivable.py
     #   DrivableReference);
+    # - fan_rpm_sent: the fan command last written (None before any): where the companion's
+    #   suction loop starts its ramp (start-up writes the fan before the companion exists,
+    #   companion/robot_devices.py wait_ready);
     # - estimator: the estimator aboard (its health reasons, its parameters' restart check);
     # - a simulator's read_truth (the truth at the last read) and new_events() (plant events
     #   since last asked), which `sitl run` and the lockstep check judge a flight by.

@@ -156,6 +156,11 @@ class RobotHardware:
         fresh = t - self.gauge_t_s <= self.gauge_timeout_s  # False while NaN
         return HardwareSample(t, e, self.gauge_pa if fresh else 0.0)
 
+    @property
+    def fan_rpm_sent(self) -> float | None:
+        """The fan command last written (None before any; companion/hardware.py)."""
+        return None if self.cmd is None else self.cmd[2]
+
     def write(self, track: TrackCommand, fan_rpm: float) -> None:
         """Both set-points every period (a motor controller's watchdog sees us alive). The fan
         first: nothing the tracks do keeps it from its set-point. A non-finite track command

@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 
 from common.messages import Health, Reference, StateEstimate
+from companion.trajectory import tracking_errors
 
 DT_MAX_S = 0.1  # a longer gap between calls (a pause, a stall) teaches nothing
 CRAB_FLOOR_RAD = 0.002  # 0.11 deg: a model crab below it scales the learning step down
@@ -58,6 +59,10 @@ class SideslipAdaptation:
         self.k_crab = 1.0
         self._t_prev: float | None = None
 
+    def learnt_from(self, old: SideslipAdaptation) -> None:
+        """Go on from ``old``'s scales (a parameter change: they describe the robot on its wall)."""
+        self.k_turn, self.k_crab, self._t_prev = old.k_turn, old.k_crab, old._t_prev
+
     def _lateral_error(self, ref: Reference, est: StateEstimate | None, t_s: float) -> float | None:
         """ey where this call may learn, else None; keeps the time of the last call."""
         dt = 0.0 if self._t_prev is None else t_s - self._t_prev
@@ -65,8 +70,7 @@ class SideslipAdaptation:
         if (not self.on or est is None or est.health != Health.OK or ref.v_mps <= 0.0
                 or not 0.0 < dt <= DT_MAX_S):  # a degraded estimate (a UWB blackout) drifts: no evidence
             return None
-        dx, dy = ref.x_m - est.x_m, ref.y_m - est.y_m
-        ey = -math.sin(est.psi_rad) * dx + math.cos(est.psi_rad) * dy
+        ey = tracking_errors(est, ref)[1]
         if not abs(ey) < self.window_m:  # NaN included
             return None
         return ey * dt

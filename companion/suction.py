@@ -82,6 +82,12 @@ class SuctionController:
         # whatever the tracks do (slip, tipping, steering); a margin on the traction asked now.
         return max(dp_min, p.Ks * static, p.traction_margin * need), dp_min
 
+    def retuned(self, p: Params, model: RobotModel) -> SuctionController:
+        """This controller under new parameters (a parameter change): its loop state and its
+        grip boost go on (the boost's parameters are config-only: the same law)."""
+        self.p, self.model, self.grip.p = p, model, p
+        return self
+
     def sent(self, fan_rpm: float) -> None:
         """The fan was sent ``fan_rpm`` this period (an override of this controller's output,
         or its output): the rate limiter goes on from there, and under an override the

@@ -108,3 +108,35 @@ def test_closed_loop_a_heavy_robot_on_a_slippery_wall_holds_with_the_boost():
     assert off["slid"]
     assert not on["slid"] and on["completed"] and on["min_true_margin_pa"] > 0
     assert on["lateral_rms_tail_m"] < 0.01 and on["heading_rms_tail_deg"] < 1.0
+
+
+def test_a_parameter_change_keeps_the_boost_the_learnt_sideslip_and_the_fans_ramp():
+    """Companion.params_changed rebuilds the core: the new one goes on from the old one."""
+    from sitl.companion_sim import build_companion
+    app = build_companion(Params())
+    app.core.suction.grip.boost = 1.5  # as the tracks' slip had raised it
+    for _ in range(300):
+        r = app.tick()
+    app.core.drivable.adapt.k_turn, app.core.drivable.adapt.k_crab = 1.3, 0.7
+    before, sp_before = r.fan_rpm, r.fan.setpoint_pa
+    app.params_changed(app.params.replace(man_speed_mps=0.05))  # any parameter a station may set
+    r = app.tick()
+    assert app.core.suction.grip.boost == 1.5
+    assert r.fan.setpoint_pa == pytest.approx(sp_before, rel=0.02)
+    assert abs(r.fan_rpm - before) <= app.params.fan_rate_limit_rpm_s / app.params.ctrl_rate_hz + 1e-6
+    assert (app.core.drivable.adapt.k_turn, app.core.drivable.adapt.k_crab) == (1.3, 0.7)
+
+
+def test_the_first_tick_ramps_from_the_fan_command_start_up_left():
+    """Start-up (robot_devices.wait_ready) writes the fan before the companion exists: the
+    suction loop's ramp starts there, not at its own first output."""
+    from types import SimpleNamespace
+    from companion.core import ControlCore
+    p = Params()
+    psi = math.pi / 2
+    core = ControlCore.on(p, SimpleNamespace(fan_rpm_sent=p.fan_max_rpm))
+    est = StateEstimate(0.0, 0.0, 0.0, psi, 0.0, 0.0)
+    r = core.step(0.0, est, 8100.0, None)  # the chamber at full suction's pressure
+    assert r.fan_rpm >= p.fan_max_rpm - p.fan_rate_limit_rpm_s / p.ctrl_rate_hz - 1e-6
+    unseeded = ControlCore.on(p, SimpleNamespace()).step(0.0, est, 8100.0, None)
+    assert unseeded.fan_rpm < 0.8 * p.fan_max_rpm  # what it guards against: a one-tick drop
