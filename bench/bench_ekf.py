@@ -29,9 +29,9 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from common.messages import (EncoderMeasurement, ImuMeasurement, PressureMeasurement,  # noqa: E402
                                 StateEstimate, UwbMeasurement)
-from estimator.ekf import IPSI, IW, IX, IY, IYB, NX, Estimator, f_state, jacobian_f  # noqa: E402
+from estimator.ekf import IPSI, IW, IX, IY, IYB, NX, Estimator, jacobian_f  # noqa: E402
 from common.angles import wrap_pi  # noqa: E402
-from estimator.process import process_noise, vy_variance  # noqa: E402
+from estimator.process import predict_state, process_noise, vy_variance  # noqa: E402
 from sitl.sensors import SensorSuite  # noqa: E402
 from test_ekf import KINEMATIC_EST, truth_at  # noqa: E402
 
@@ -79,7 +79,7 @@ def micro(reps: int = 20000) -> dict:
     x, P, Q, ss = e.ekf.x.copy(), e.ekf.P.copy(), e.ekf.Q.copy(), e.ss
     e.update(PressureMeasurement(0.0, 3000.0)); e.predict(0.0)  # sideslip model on
     for name, fn in (("  jacobian_f (with sideslip model)", lambda: jacobian_f(x, 0.01, 4.0, 5.0, ss, 60.0)),
-                     ("  f_state (with sideslip model)", lambda: f_state(x, 0.01, 4.0, 5.0, ss, 60.0)),
+                     ("  predict_state: f and F (with sideslip)", lambda: predict_state(x, 0.01, 4.0, 5.0, ss, 60.0)),
                      ("  F P F^T + Q (numpy 9x9)", lambda: F @ P @ F.T + Q),
                      ("  process_noise", lambda: process_noise(e.p, 0.01, vy_variance(e.p, x[IW])))):
         F = jacobian_f(x, 0.01, 4.0, 5.0, ss, 60.0)

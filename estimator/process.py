@@ -65,21 +65,9 @@ def advance_pose(X: float, Y: float, psi: float, v: float, vy: float, w: float,
 
 def f_state(x: np.ndarray, dt: float, vy_tau_s: float = 10.0, slip_tau_s: float = 5.0,
             ss: SideslipModel | None = None, yb_tau_s: float = 60.0) -> np.ndarray:
-    """The process model x' = f(x, dt); ss adds the modelled sideslip to the vy state."""
-    psi, v, w, vy = x[IPSI], x[IV], x[IW], x[IVY]
-    vy_state = vy
-    if ss is not None:
-        vy = vy + ss.vy(psi, v, w)
-    pm = psi + 0.5 * w * dt
-    c, s = math.cos(pm), math.sin(pm)
-    out = x.copy()
-    out[IX] += (v * c - vy * s) * dt
-    out[IY] += (v * s + vy * c) * dt
-    out[IPSI] = psi + w * dt
-    out[IVY] = vy_state * math.exp(-dt / vy_tau_s)
-    out[IS] = x[IS] * math.exp(-dt / slip_tau_s)
-    out[IYB] = x[IYB] * math.exp(-dt / yb_tau_s)
-    return out
+    """The process model x' = f(x, dt); ss adds the modelled sideslip to the vy state. The
+    state the filter propagates (``predict_state``, F left aside)."""
+    return predict_state(x, dt, vy_tau_s, slip_tau_s, ss, yb_tau_s)[0]
 
 
 def jacobian_f(x: np.ndarray, dt: float, vy_tau_s: float = 10.0, slip_tau_s: float = 5.0,
@@ -112,10 +100,11 @@ def _pose_rows(psi: float, v: float, w: float, vy: float, dt: float,
 def predict_state(x: np.ndarray, dt: float, vy_tau_s: float = 10.0, slip_tau_s: float = 5.0,
                   ss: SideslipModel | None = None, yb_tau_s: float = 60.0,
                   with_f: bool = True) -> tuple[np.ndarray | None, np.ndarray]:
-    """(f(x, dt), F at x) in one pass, the same numbers as ``f_state`` and the Jacobian
-    (with_f False: (None, F)). One sideslip evaluation and one cos/sin for both, F from a
-    copy of the identity (np.eye costs 1.4 us, a copy 0.3 us), the scalars as Python floats
-    (cheaper arithmetic than numpy's, the same values): 9 us -> 4 us for the pair."""
+    """(f(x, dt), F at x) in one pass, the model of the module docstring (with_f False:
+    (None, F)); ``f_state`` and ``jacobian_f`` are its two halves. One sideslip evaluation
+    and one cos/sin for both, F from a copy of the identity (np.eye costs 1.4 us, a copy
+    0.3 us), the scalars as Python floats (cheaper arithmetic than numpy's, the same
+    values): 9 us -> 4 us for the pair."""
     psi, v, w, _, vy, s_, yb = x[IPSI:].tolist()
     vy_m = vy + ss.vy(psi, v, w) if ss is not None else vy
     dX, dY, rx, ry = _pose_rows(psi, v, w, vy_m, dt, ss)

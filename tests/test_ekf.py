@@ -23,6 +23,7 @@ from estimator.ekf import (IB, IPSI, IS, IV, IVY, IW, IX, IY, IYB, NX, Estimator
                            f_state, h_uwb_vel, jacobian_f, jacobian_uwb_vel)
 from estimator.horizon import DelayBuffer
 from estimator.monitors import health
+from estimator.process import predict_state
 from sitl.sensors import Fault, SensorSuite
 
 R_SPROCKET, TREAD = 0.027, 0.3
@@ -133,6 +134,39 @@ def test_process_jacobian_matches_finite_differences(dt):
         x[IW] = rng.uniform(-0.4, 0.4)
         F = jacobian_f(x, dt, 5.0, 3.0, ss, 40.0)
         assert np.allclose(F, numjac(lambda z: f_state(z, dt, 5.0, 3.0, ss, 40.0), x, 1e-7), atol=1e-6)
+        # f_state is the state half of predict_state, the one pass the filter runs
+        assert np.array_equal(f_state(x, dt, 5.0, 3.0, ss, 40.0), predict_state(x, dt, 5.0, 3.0, ss, 40.0)[0])
+
+
+def model_as_written(x, dt, vy_tau_s, slip_tau_s, ss, yb_tau_s):
+    """x' = f(x, dt) as estimator/process.py's docstring writes it (mid-point heading)."""
+    psi, v, w = x[IPSI], x[IV], x[IW]
+    vy_t = x[IVY] + (ss.vy(psi, v, w) if ss is not None else 0.0)
+    pm = psi + 0.5 * w * dt
+    out = x.copy()
+    out[IX] += (v * math.cos(pm) - vy_t * math.sin(pm)) * dt
+    out[IY] += (v * math.sin(pm) + vy_t * math.cos(pm)) * dt
+    out[IPSI] = psi + w * dt
+    out[IVY] *= math.exp(-dt / vy_tau_s)
+    out[IS] *= math.exp(-dt / slip_tau_s)
+    out[IYB] *= math.exp(-dt / yb_tau_s)
+    return out
+
+
+@pytest.mark.parametrize("dt", [0.001, 0.01, 0.1, 0.5])
+def test_predicted_state_is_the_documented_model(dt):
+    """What the filter propagates (predict_state: f and F in one pass) is the model written
+    out, to the bit, with and without the sideslip model."""
+    rng = np.random.default_rng(5)
+    ss = SideslipModel(Params(), 0.88)
+    ss.set_pressure(3000.0)
+    for model in (None, ss):
+        for _ in range(20):
+            x = rng.normal(size=NX) * np.array([1, 1, 3, 0.2, 0.5, 0.01, 0.05, 0.05, 0.03])
+            x[IW] = rng.uniform(-0.4, 0.4)
+            xf, F = predict_state(x, dt, 5.0, 3.0, model, 40.0)
+            assert np.array_equal(xf, model_as_written(x, dt, 5.0, 3.0, model, 40.0))
+            assert np.array_equal(F, jacobian_f(x, dt, 5.0, 3.0, model, 40.0))
 
 
 def test_encoder_update_learns_the_slip():
