@@ -56,6 +56,46 @@ def _f32(*v: float) -> tuple[float, ...]:
     return struct.unpack(f"<{len(v)}f", struct.pack(f"<{len(v)}f", *v))
 
 
+# One record kind as the wire delivers it, t its time in whole microseconds (WireCodec.record).
+def _imu(rec, t: float) -> ImuMeasurement:
+    ax, ay, az, gz, c, ms = _F32X6.unpack(_F32X6.pack(
+        rec.accel_x_mps2, rec.accel_y_mps2, rec.accel_z_mps2, rec.yaw_rate_rps,
+        math.cos(rec.yaw_rad), -math.sin(rec.yaw_rad)))
+    return ImuMeasurement(t, math.atan2(-ms, c), gz, ax, ay, az)
+
+
+def _uwb(rec, t: float) -> UwbMeasurement:
+    x, y = _F32X2.unpack(_F32X2.pack(rec.x_m, rec.y_m))
+    sigma = math.sqrt(_F32.unpack(_F32.pack(rec.sigma_m ** 2))[0]) if math.isfinite(rec.sigma_m) \
+        else float("nan")
+    out = UwbMeasurement(t, x, y, sigma_m=sigma)
+    if math.isfinite(rec.vx_mps) and math.isfinite(rec.vy_mps):
+        out.vx_mps, out.vy_mps = _F32X2.unpack(_F32X2.pack(rec.vx_mps, rec.vy_mps))
+    return out
+
+
+def _encoder(rec, t: float) -> EncoderMeasurement:  # WHEEL_DISTANCE.distance is float64
+    return EncoderMeasurement(t, float(rec.omega1_rps), float(rec.omega2_rps))
+
+
+def _pressure(rec, t: float) -> PressureMeasurement:
+    return PressureMeasurement(t, _F32.unpack(_F32.pack(rec.dp_pa / 100.0))[0] * 100.0)
+
+
+_WIRE = {ImuMeasurement: _imu, UwbMeasurement: _uwb, EncoderMeasurement: _encoder,
+         PressureMeasurement: _pressure}
+_BY_TYPE = dict(_WIRE)  # and each subclass met, with its nearest base's function
+
+
+def _learn(kind: type):
+    """The function for a type not met before: its nearest base's along the MRO, kept."""
+    for base in kind.__mro__:
+        if base in _WIRE:
+            _BY_TYPE[kind] = fn = _WIRE[base]
+            return fn
+    raise TypeError(f"no HIL message for {kind.__name__}")
+
+
 class WireCodec:
     """Records and commands as they come out of the HIL link, without a link.
 
@@ -84,52 +124,25 @@ class WireCodec:
 
     @staticmethod
     def record(rec):
-        """One record as the wire delivers it (the same numbers as ``roundtrip``)."""
+        """One record as the wire delivers it (the same numbers as ``roundtrip``): its kind's
+        function, found by type() in a dict (a subclass's once, along its MRO: 2.0 -> 1.2 us
+        against the isinstance chain), the fields rounded with precompiled structs."""
         t = us(rec.t_s) / 1e6
-        kind = type(rec)
-        if kind is ImuMeasurement:
-            ax, ay, az, gz, c, ms = _F32X6.unpack(_F32X6.pack(
-                rec.accel_x_mps2, rec.accel_y_mps2, rec.accel_z_mps2, rec.yaw_rate_rps,
-                math.cos(rec.yaw_rad), -math.sin(rec.yaw_rad)))
-            return ImuMeasurement(t, math.atan2(-ms, c), gz, ax, ay, az)
-        if kind is UwbMeasurement:
-            x, y = _F32X2.unpack(_F32X2.pack(rec.x_m, rec.y_m))
-            sigma = math.sqrt(_F32.unpack(_F32.pack(rec.sigma_m ** 2))[0]) if math.isfinite(rec.sigma_m) \
-                else float("nan")
-            out = UwbMeasurement(t, x, y, sigma_m=sigma)
-            if math.isfinite(rec.vx_mps) and math.isfinite(rec.vy_mps):
-                out.vx_mps, out.vy_mps = _F32X2.unpack(_F32X2.pack(rec.vx_mps, rec.vy_mps))
-            return out
-        if kind is EncoderMeasurement:  # WHEEL_DISTANCE.distance is float64
-            return EncoderMeasurement(t, float(rec.omega1_rps), float(rec.omega2_rps))
-        if kind is PressureMeasurement:
-            return PressureMeasurement(t, _F32.unpack(_F32.pack(rec.dp_pa / 100.0))[0] * 100.0)
-        return WireCodec._record_subclass(rec, t)
-
-    @staticmethod
-    def _record_subclass(rec, t: float):
-        """Subclasses of the record types (the exact types are dispatched above, on type(): a
-        third of the isinstance chain's cost, with precompiled structs 1.9 -> 1.1 us a record)."""
-        if isinstance(rec, ImuMeasurement):
-            ax, ay, az, gz, c, ms = _f32(rec.accel_x_mps2, rec.accel_y_mps2, rec.accel_z_mps2,
-                                          rec.yaw_rate_rps, math.cos(rec.yaw_rad), -math.sin(rec.yaw_rad))
-            return ImuMeasurement(t, math.atan2(-ms, c), gz, ax, ay, az)
-        if isinstance(rec, PressureMeasurement):
-            return PressureMeasurement(t, _f32(rec.dp_pa / 100.0)[0] * 100.0)
-        if isinstance(rec, UwbMeasurement):
-            x, y = _f32(rec.x_m, rec.y_m)
-            sigma = math.sqrt(_f32(rec.sigma_m ** 2)[0]) if math.isfinite(rec.sigma_m) else float("nan")
-            out = UwbMeasurement(t, x, y, sigma_m=sigma)
-            if math.isfinite(rec.vx_mps) and math.isfinite(rec.vy_mps):
-                out.vx_mps, out.vy_mps = _f32(rec.vx_mps, rec.vy_mps)
-            return out
-        if isinstance(rec, EncoderMeasurement):
-            return EncoderMeasurement(t, float(rec.omega1_rps), float(rec.omega2_rps))
-        raise TypeError(f"no HIL message for {type(rec).__name__}")
+        try:
+            fn = _BY_TYPE[type(rec)]
+        except KeyError:
+            fn = _learn(type(rec))
+        return fn(rec, t)
 
     def records(self, recs) -> list:
-        record = self.record
-        return [record(r) for r in recs]
+        """``record`` of each, the dispatch inline: one Python call a record, as when ``record``
+        held the four bodies (the same cost a tick, 6.4 us for six records)."""
+        try:
+            return [_BY_TYPE[type(r)](r, us(r.t_s) / 1e6) for r in recs]
+        except KeyError:  # a subclass not met before (recs a list, as SimWorld hands them)
+            for r in recs:
+                _learn(type(r))
+            return self.records(recs)
 
     @staticmethod
     def time(t_s: float) -> float:

@@ -96,6 +96,38 @@ def test_in_process_wire_codec_is_bit_identical_to_the_mavlink_round_trip():
     assert w.pose(0.2, 0.1, 1.0) == pytest.approx((0.2, 0.1, 1.0), abs=1e-7)
 
 
+def test_wire_codec_takes_subclasses_of_the_records_as_the_round_trip_does():
+    """A subclass of a record type goes the way of its base, twice over (the second time from
+    the codec's per-type cache); a type that is no record is refused."""
+    import numpy as np
+    from common.messages import EncoderMeasurement, ImuMeasurement, PressureMeasurement, UwbMeasurement
+    kinds = [dataclasses.make_dataclass(f"Sub{b.__name__}", [], bases=(b,), slots=True)
+             for b in (ImuMeasurement, PressureMeasurement, UwbMeasurement, EncoderMeasurement)]
+    grand = dataclasses.make_dataclass("SubSubImu", [], bases=(kinds[0],), slots=True)
+    w, rng = WireCodec(), np.random.default_rng(4)
+    for k in range(200):
+        t = float(rng.uniform(0.0, 600.0))
+        v = [float(x) for x in rng.normal(0.0, 4.0, 5)]
+        r = [kinds[0](t, *v), kinds[1](t, abs(v[0]) * 2000.0), kinds[2](t, v[0], v[1], sigma_m=abs(v[2]) / 10.0),
+             kinds[2](t, v[0], v[1], v[2], v[3]), kinds[3](t, v[0], v[1]), grand(t, *v)][k % 6]
+        got = w.record(r)
+        assert type(got) in (ImuMeasurement, PressureMeasurement, UwbMeasurement, EncoderMeasurement)
+        assert repr(got) == repr(w.roundtrip(r)), r
+    # records, as SimWorld calls it: subclasses not met before amid the exact types
+    fresh = [dataclasses.make_dataclass(f"Fresh{b.__name__}", [], bases=(b,), slots=True)
+             for b in (EncoderMeasurement, UwbMeasurement)]
+    recs = [ImuMeasurement(0.35000000000000003, 0.3, 0.1, 1.0, 9.8, 0.02), fresh[0](0.36, 1.0 / 3.0, 2.0),
+            fresh[1](0.37, 0.1, 0.2, 0.01, 0.02), PressureMeasurement(0.38, 3456.7)]
+    for _ in range(2):
+        assert [repr(g) for g in w.records(recs)] == [repr(w.roundtrip(r)) for r in recs]
+    stamped = dataclasses.make_dataclass("Stamped", [("t_s", float)])
+    for _ in range(2):
+        with pytest.raises(TypeError, match="no HIL message for Stamped"):
+            w.record(stamped(1.0))
+        with pytest.raises(TypeError, match="no HIL message for Stamped"):
+            w.records(recs + [stamped(1.0)])
+
+
 @pytest.mark.process
 @pytest.mark.slow
 def test_lockstep_ekf_matches_in_process(procs, scenario_params):
