@@ -40,7 +40,7 @@ from companion.device_health import DeviceHealth
 from companion.hw_robot import MissingDriverError, RobotHardware
 from companion.mavlink.param_safety import HEADINGS
 from companion.params import Params
-from companion.robot_file import DRIVERS, Device, RobotFile, RobotFileError, check_ports, check_wall
+from companion.robot_file import DRIVERS, Device, RobotFile, check_ports, check_wall
 from companion.suction import SuctionController
 
 REOPEN_S = 1.0  # a gone serial device is tried again this often
@@ -162,8 +162,9 @@ BUILDERS = {"nlink": _nlink, "witmotion": _witmotion, "bmp3xx": _bmp3xx,
 assert set(BUILDERS) == set(DRIVERS)
 
 
-def _build(d: Device, buses: _Buses, clock, path):
-    """One device's driver; a driver not in this tree is a MissingDriverError naming it."""
+def _build(d: Device, buses: _Buses, clock, path=None):
+    """One device's driver; a driver not in this tree is a MissingDriverError naming it.
+    ``path`` (the robot file's) is not used: callers that pass it may."""
     build = BUILDERS[d.driver]
     try:
         if DRIVERS[d.driver].attach == "serial":
@@ -173,8 +174,6 @@ def _build(d: Device, buses: _Buses, clock, path):
     except ImportError as e:
         raise MissingDriverError([f"devices.{d.name}: driver {d.driver!r} ({DRIVERS[d.driver].module}): "
                                   f"{e}"]) from None
-    except TypeError as e:  # a calibration key the driver does not take
-        raise RobotFileError(path, f"devices.{d.name}.calibration", f"driver {d.driver!r}: {e}") from None
 
 
 def open_robot(robot: RobotFile, params: Params | None = None, *,

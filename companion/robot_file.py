@@ -71,13 +71,12 @@ class Opt:
 @dataclass(frozen=True)
 class DriverSpec:
     """A driver the robot file may name. ``attach``: 'serial' (port = a tty), 'i2c' or 'can'
-    (bus = a [buses] name of that kind). ``calibration`` None: passed to the driver as given,
-    which checks it (its constructor's own keywords)."""
+    (bus = a [buses] name of that kind)."""
     module: str  # where it lives (messages say so when it is missing)
     roles: tuple[str, ...]
     attach: str
     options: Mapping[str, Opt] = field(default_factory=dict)
-    calibration: Mapping[str, Opt] | None = field(default_factory=dict)
+    calibration: Mapping[str, Opt] = field(default_factory=dict)
     doc: str = ""
 
 
@@ -267,11 +266,7 @@ def _device(path, name: str, t: Mapping, buses: Mapping[str, Bus]) -> Device:
                                  f"{d.attach!r} (defined: {', '.join(have) or 'none'})")
     cal = _table(path, f"{key}.calibration", t.pop("calibration", {}))
     options = _values(path, key, t, d.options)
-    if d.calibration is None:  # the driver's own keywords: numbers, checked by the driver
-        calib = {k: _value(path, f"{key}.calibration.{k}", v, Opt("-", -math.inf, math.inf))
-                 for k, v in cal.items()}
-    else:
-        calib = _values(path, f"{key}.calibration", cal, d.calibration)
+    calib = _values(path, f"{key}.calibration", cal, d.calibration)
     return Device(name, drv, d.roles, port, bus, options, calib)
 
 
