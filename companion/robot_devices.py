@@ -6,16 +6,16 @@ only once each has given a good reading.
 ``open_robot(robot, params)`` checks the ports (companion/robot_file.py check_ports), opens
 the buses once (one CanPort for every driver on a CAN bus: companion/drivers/can_bus.py),
 builds each driver from its table (``BUILDERS``, the constructor shapes of the devices plan),
-and composes them with the estimator into a RobotHardware (companion/hw_robot.py) watched by
-a DeviceHealth (companion/device_health.py). ``wait_ready`` then reads the devices until
+the tracks and the fan first (below), and composes them with the estimator into a
+RobotHardware (companion/hw_robot.py) watched by a DeviceHealth (companion/device_health.py). ``wait_ready`` then reads the devices until
 every one has given a plausible reading, within the robot file's startup_timeout_s: a robot
 that cannot see where it is, or drive its tracks and fan, must not say it is ready.
 
 Nothing is left uncommanded meanwhile (the robot may be hanging on the wall across a
-companion restart). The tracks are armed as soon as they are open (RobotHardware.arm_tracks:
-an ODrive axis whose watchdog expired while the companion was down is IDLE, its track free,
-and the robot rolls down) and told velocity 0 on every poll. The fan is written on every poll
-too, by the rule the companion itself follows when it has no evidence of suction
+companion restart). The tracks and the fan are opened before any other device is checked or
+opened, and commanded at once: the tracks armed (TrackDriver.start: an ODrive axis whose
+watchdog expired while the companion was down is IDLE, its track free, and the robot rolls
+down) and told velocity 0, then again on every poll; the fan too, by the rule the companion itself follows when it has no evidence of suction
 (``StartupFan``): full speed, fan_max_rpm, while the chamber pressure is unknown or below
 dp_min (the suction failsafe's 'stop', fs_dp_action; no persistence: nothing is driving);
 else the holding speed (the suction set-point's steady fan speed, as ControlCore's
@@ -176,31 +176,69 @@ def _build(d: Device, buses: _Buses, clock, path=None):
                                   f"{e}"]) from None
 
 
+def _command_at_once(tracks, fan, p: Params) -> bool:
+    """What wait_ready sends first, sent as soon as the tracks and the fan are open: the
+    tracks armed (TrackDriver.start, for a driver that has one), the fan at StartupFan's speed
+    before any reading, the tracks at velocity 0. Each is sent whatever the others do (an
+    OSError is not raised); returns whether the arming went out (if not, open_robot arms
+    again through RobotHardware, which counts a failure as a write's)."""
+    start = getattr(tracks, "start", None)
+    armed = start is None or _sent(start)
+    _sent(fan.set_rpm, StartupFan(p).rpm(None))  # a failure: wait_ready's first write sends it again, counted
+    _sent(tracks.set_speeds, 0.0, 0.0)
+    return armed
+
+
+def _sent(fn: Callable, *args: float) -> bool:
+    try:
+        fn(*args)
+    except OSError:
+        return False
+    return True
+
+
 def open_robot(robot: RobotFile, params: Params | None = None, *,
                clock: Callable[[], float] = time.monotonic) -> RobotHardware:
-    """The robot file's devices opened and composed (not yet waited for: wait_ready)."""
+    """The robot file's devices opened and composed (not yet waited for: wait_ready).
+
+    The tracks and the fan come first: their ports checked, their bus opened, and commanded
+    at once (``_command_at_once``); only then are the other devices' ports checked and the
+    devices opened (the IMU's configuration alone holds 0.5 s), so that a serial device
+    missing or slow to open never leaves the tracks idle. If one fails, its error is raised
+    and what was opened is closed, with nothing sent to the tracks or the fan: they stay as
+    commanded (their drivers' close() sends nothing; until the companion starts again the VESC
+    holds the fan's set-point, and the ODrive axes velocity 0 unless their watchdog is on:
+    README, "Running aboard")."""
     p = params if params is not None else robot.params
     if p.estimator != "ekf":
         raise ValueError(f"estimator={p.estimator!r}: a robot has no truth; set estimator=ekf")
     check_wall(robot, p)  # on the parameters in effect (--set may have changed the file's)
-    check_ports(robot)
+    tracks_name, fan_name = robot.by_role("tracks").name, robot.by_role("fan").name
+    actuators = list(dict.fromkeys((tracks_name, fan_name)))
     buses = _Buses(robot, p, clock)
     built: dict[str, Any] = {}
     try:
-        for name, d in robot.devices.items():
-            built[name] = _build(d, buses, clock, robot.path)
-        tracks, fan = built[robot.by_role("tracks").name], built[robot.by_role("fan").name]
+        check_ports(robot, actuators)
+        for name in actuators:
+            built[name] = _build(robot.devices[name], buses, clock)
+        tracks, fan = built[tracks_name], built[fan_name]
+        armed = _command_at_once(tracks, fan, p)
+        rest = [n for n in robot.devices if n not in built]
+        check_ports(robot, rest)
+        for name in rest:
+            built[name] = _build(robot.devices[name], buses, clock)
+        built = {n: built[n] for n in robot.devices}  # the file's order
         # read every period: the sensors, and a motor controller whose measurements() polls its status
         sensing = [n for n, drv in built.items() if hasattr(drv, "measurements")]
         watched = {n: robot.devices[n].roles for n in sensing}
-        fan_name = robot.by_role("fan").name
         if hasattr(fan, "status"):  # its status answers are how we know it is there
             watched[fan_name] = robot.devices[fan_name].roles
         health = DeviceHealth(p, watched, clock)
         hw = RobotHardware(p, [built[n] for n in sensing], tracks, fan, robot.start, clock=clock,
-                           health=health, names=sensing, actuator_names=(robot.by_role("tracks").name, fan_name),
+                           health=health, names=sensing, actuator_names=(tracks_name, fan_name),
                            owned=tuple(buses.open.values()))
-        hw.arm_tracks()  # at once: never left idle (free) while the other devices are awaited
+        if not armed:
+            hw.arm_tracks()  # again: never left idle (free) while the other devices are awaited
         return hw
     except BaseException:
         for drv in built.values():

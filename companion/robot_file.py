@@ -32,7 +32,7 @@ import os
 import stat
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Iterable, Mapping
 
 from common.params import Params, read_toml, spec
 import companion.params  # noqa: F401  (the tables a robot file may name must be registered)
@@ -385,11 +385,13 @@ def _check_bus(path, b: Bus) -> None:
         raise RobotFileError(path, key, f"{dev}: permission denied (the companion's user needs group i2c)")
 
 
-def check_ports(robot: RobotFile) -> None:
-    """Each serial port a tty, each bus present; raises RobotFileError naming the key."""
-    for d in robot.devices.values():
+def check_ports(robot: RobotFile, names: Iterable[str] | None = None) -> None:
+    """Each serial port a tty, each bus present, of the devices ``names`` (default: all) and
+    the buses they are on; raises RobotFileError naming the key."""
+    devices = [robot.devices[n] for n in names] if names is not None else list(robot.devices.values())
+    for d in devices:
         if d.port is not None:
             _check_tty(robot.path, f"devices.{d.name}.port", d.port)
     for b in robot.buses.values():
-        if any(d.bus == b.name for d in robot.devices.values()):
+        if any(d.bus == b.name for d in devices):
             _check_bus(robot.path, b)

@@ -195,7 +195,7 @@ def emulated_uwb_robot(tmp_path, monkeypatch):
     for drv, dev in (("witmotion", "imu"), ("bmp3xx", "gauge"), ("odrive_can", "tracks"),
                      ("vesc_can", "fan")):
         monkeypatch.setitem(rd.BUILDERS, drv, lambda d, buses, clock, _dev=dev: doubles[_dev])
-    monkeypatch.setattr(rd, "check_ports", lambda robot: None)  # the CAN and I2C ends are doubles here
+    monkeypatch.setattr(rd, "check_ports", lambda robot, names=None: None)  # the CAN and I2C ends are doubles here
     yield load(path), port, doubles
     port.close()
     imu_pty.close()
@@ -269,3 +269,105 @@ def test_the_estimate_failing_is_not_a_device_fault(manual_clock):
     assert hw.errors["sensor"] == 1 and hw.device_faults == ("uwb",) and hw.unhealthy_sensors == 0x20
     assert hw.device_events[-1] == ("error", "device uwb: port closed, re-opening")
     hw.close()
+
+
+# --- the order of the start-up: the tracks and the fan before any other device ---------------
+class RecordingTracks(FakeODrive):
+    def __init__(self, events: list, fail_start: int = 0) -> None:
+        super().__init__()
+        self.events, self.fail_start = events, fail_start
+
+    def start(self) -> None:
+        self.events.append(("arm tracks",))
+        super().start()
+        if self.started <= self.fail_start:
+            raise OSError(errno.ENOBUFS, "CAN: no buffer space")
+
+    def set_speeds(self, omega1_rps: float, omega2_rps: float) -> None:
+        self.events.append(("tracks", omega1_rps, omega2_rps))
+        super().set_speeds(omega1_rps, omega2_rps)
+
+
+class RecordingFan(FakeFan):
+    def __init__(self, events: list) -> None:
+        super().__init__()
+        self.events = events
+
+    def set_rpm(self, rpm: float) -> None:
+        self.events.append(("fan", rpm))
+        super().set_rpm(rpm)
+
+
+@pytest.fixture
+def recording_robot(tmp_path, monkeypatch):
+    """The emulated robot file in tmp_path, every builder recording when it opens its device;
+    the tracks and the fan recording what they are sent, in one list of events."""
+    path = tmp_path / "robot.toml"
+    path.write_text(EMULATED.read_text().replace("/tmp/wallclimb-emu", str(tmp_path)))
+    events: list = []
+    doubles = {"uwb": ScriptedSensor(), "imu": ScriptedSensor(), "gauge": ScriptedSensor(),
+               "tracks": RecordingTracks(events), "fan": RecordingFan(events)}
+
+    def builder(dev):
+        def build(d, buses, clock, reopen=False):
+            events.append(("open", dev))
+            return doubles[dev]
+        return build
+    for drv, dev in (("nlink", "uwb"), ("witmotion", "imu"), ("bmp3xx", "gauge"), ("odrive_can", "tracks"),
+                     ("vesc_can", "fan")):
+        monkeypatch.setitem(rd.BUILDERS, drv, builder(dev))
+    return load(path), events, doubles
+
+
+def test_the_tracks_are_armed_and_the_fan_commanded_before_any_other_device_is_opened(recording_robot,
+                                                                                        monkeypatch):
+    robot, events, doubles = recording_robot
+    monkeypatch.setattr(rd, "check_ports", lambda robot, names=None: events.append(("check", *names)))
+    hw = rd.open_robot(robot)
+    try:
+        full = robot.params.fan_max_rpm
+        assert events == [("check", "tracks", "fan"), ("open", "tracks"), ("open", "fan"),
+                          ("arm tracks",), ("fan", full), ("tracks", 0.0, 0.0),  # what wait_ready sends first
+                          ("check", "uwb", "imu", "gauge"), ("open", "uwb"), ("open", "imu"), ("open", "gauge")]
+        assert rd.StartupFan(robot.params).rpm(None) == full
+        assert hw.names == ["uwb", "imu", "gauge", "tracks"]  # the file's order, as before
+        assert doubles["tracks"].started == 1 and hw.errors["tracks"] == 0
+    finally:
+        hw.close()
+
+
+def test_a_missing_serial_device_stops_the_start_up_after_the_tracks_and_fan_are_commanded(
+        recording_robot, tmp_path):
+    """The real port checks: the SLCAN adapter is there (a pty), the UWB tag too, the IMU's tty
+    is not. The start-up fails naming it, after the tracks were armed and the fan commanded,
+    and nothing is sent to either on the way out (the tracks not freed, the fan not stopped)."""
+    from companion.robot_file import RobotFileError
+    robot, events, doubles = recording_robot
+    can, uwb = PtyPort(link=tmp_path / "can"), PtyPort(link=tmp_path / "uwb")
+    try:
+        with pytest.raises(RobotFileError) as ei:
+            rd.open_robot(robot)
+    finally:
+        can.close()
+        uwb.close()
+    assert ei.value.key == "devices.imu.port" and "does not exist" in ei.value.reason
+    tracks, fan = doubles["tracks"], doubles["fan"]
+    assert events == [("open", "tracks"), ("open", "fan"), ("arm tracks",), ("fan", robot.params.fan_max_rpm),
+                      ("tracks", 0.0, 0.0)]  # no serial device opened, nothing sent after the failure
+    assert tracks.started == 1 and tracks.stopped == 0 and fan.calls == [robot.params.fan_max_rpm]
+
+
+@pytest.mark.parametrize("fails", [1, 2])
+def test_arming_that_fails_at_once_is_tried_again_and_its_failure_counted(recording_robot, monkeypatch, fails):
+    """The first arming failing (a full CAN queue) does not stop the fan's command; the tracks
+    are armed again once the hardware is composed, a failure then counted as a write's."""
+    robot, events, doubles = recording_robot
+    monkeypatch.setattr(rd, "check_ports", lambda robot, names=None: None)
+    doubles["tracks"].fail_start = fails
+    hw = rd.open_robot(robot)
+    try:
+        assert events[2:5] == [("arm tracks",), ("fan", robot.params.fan_max_rpm), ("tracks", 0.0, 0.0)]
+        assert doubles["tracks"].started == 2 and events.count(("arm tracks",)) == 2
+        assert hw.errors["tracks"] == fails - 1 and (("tracks" in hw.fault) == (fails == 2))
+    finally:
+        hw.close()
