@@ -172,9 +172,10 @@ _SEVERITY = {"error": 3, "warning": 4, "info": 6}  # MAV_SEVERITY of a log sever
 
 def report_events(events: list[tuple[str, str]], log: Callable[[str, str], None],
                   say: Callable[[int, str], None]) -> None:
-    """The devices' changes of state to the companion's log and its ground stations
-    (STATUSTEXT carries 50 characters: the log keeps the whole text); ``events`` emptied."""
+    """The devices' changes of state to the companion's ground stations and its log, each
+    once and whole: ``say`` (Companion._say, the vehicle's statustext) logs the text and sends
+    it in 50-byte STATUSTEXT chunks (MAVLink 2), so ``log`` (RobotHardware.report_devices_to
+    passes the companion's) is not called. ``events`` emptied."""
     for severity, text in events:
-        log(severity, text)
-        say(_SEVERITY.get(severity, 6), text[:50])
+        say(_SEVERITY.get(severity, 6), text)
     events.clear()

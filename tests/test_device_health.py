@@ -103,6 +103,9 @@ def test_a_silent_device_holds_the_robot_with_suction_and_says_so(manual_clock):
         period(with_imu=False)
     assert hw.device_faults == ("imu",) and app.failsafe_active
     assert "device imu: silent for 0.5 s" in said
+    assert said.count("device imu: silent for 0.5 s") == 1  # logged once (the STATUSTEXT's own log)
+    ready = [t for t in said if t.startswith("devices ready after")]
+    assert len(ready) == 1 and ready[0].endswith("gauge 0.01 s") and len(ready[0]) > 50  # whole
     assert any("failsafe device" in t and "action hold" in t for t in said)
     assert app.arm(True, False) == "arming refused: device not ok: imu"
     assert tracks.calls[-1] == (0.0, 0.0) and min(fan.calls[-60:]) >= 0.95 * fan_ok  # suction kept
@@ -111,6 +114,16 @@ def test_a_silent_device_holds_the_robot_with_suction_and_says_so(manual_clock):
     assert hw.device_faults == () and not app.failsafe_active and "device imu: ok again" in said
     assert app.sample.estimate.health != Health.FAILED
     app.close()
+
+
+def test_device_events_go_to_the_ground_station_once_and_whole():
+    """say is the vehicle's statustext, which logs the text and splits it into 50-byte chunks
+    itself: nothing is logged beside it nor cut here."""
+    from companion.device_health import report_events
+    long = "devices ready after 0.30 s: uwb 0.10 s, imu 0.20 s, gauge 0.30 s, tracks 0.30 s"
+    events, logged, said = [("info", long), ("error", "device imu: silent"), ("warning", "w")], [], []
+    report_events(events, lambda sev, text: logged.append(text), lambda sev, text: said.append((sev, text)))
+    assert said == [(6, long), (3, "device imu: silent"), (4, "w")] and logged == [] and events == []
 
 
 def test_a_serial_device_unplugged_is_reopened_when_it_comes_back(tmp_path, manual_clock):
