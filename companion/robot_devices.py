@@ -106,7 +106,7 @@ class Reopening:
 
 
 class _Buses:
-    """Each [buses] table opened once, on first use."""
+    """Each CAN [buses] table opened once, on first use (an I2C bus is the gauge's own: _bmp3xx)."""
 
     def __init__(self, robot: RobotFile, params: Params, clock: Callable[[], float]) -> None:
         self.robot, self.params, self.clock = robot, params, clock
@@ -114,13 +114,8 @@ class _Buses:
 
     def get(self, name: str):
         if name not in self.open:
-            b = self.robot.buses[name]
-            if b.kind == "can":
-                from companion.drivers.can_bus import open_can
-                self.open[name] = open_can(b.spec, clock=self.clock)
-            else:
-                from companion.drivers.i2c_bus import open_i2c
-                self.open[name] = open_i2c(b.spec)
+            from companion.drivers.can_bus import open_can
+            self.open[name] = open_can(self.robot.buses[name].spec, clock=self.clock)
         return self.open[name]
 
 

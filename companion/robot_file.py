@@ -222,6 +222,12 @@ def _params(path, data: Mapping, base: Params) -> Params:
         raise RobotFileError(path, "params", str(e)) from None
 
 
+def _parse_spec(kind: str, sp: str):
+    """A bus's spec parsed by its driver module (ValueError when it is of no form it takes)."""
+    from companion.drivers import can_bus, i2c_bus
+    return (can_bus if kind == "can" else i2c_bus).parse_spec(sp)
+
+
 def _buses(path, data: Mapping) -> dict[str, Bus]:
     out = {}
     for name, t in _table(path, "buses", data).items():
@@ -235,12 +241,10 @@ def _buses(path, data: Mapping) -> dict[str, Bus]:
         if not isinstance(sp, str) or not sp:
             raise RobotFileError(path, f"buses.{name}.spec", "missing (a string: 'slcan:/dev/ttyACM0@1000000', "
                                  "'socketcan:can0', '/dev/i2c-1', 'unix:/path')")
-        if kind == "can":
-            from companion.drivers.can_bus import parse_spec
-            try:
-                parse_spec(sp)
-            except ValueError as e:
-                raise RobotFileError(path, f"buses.{name}.spec", str(e)) from None
+        try:
+            _parse_spec(kind, sp)
+        except ValueError as e:
+            raise RobotFileError(path, f"buses.{name}.spec", str(e)) from None
         out[name] = Bus(name, kind, sp)
     return out
 
@@ -361,22 +365,19 @@ def _check_tty(path, key: str, tty: str) -> None:
 
 def _check_bus(path, b: Bus) -> None:
     key = f"buses.{b.name}.spec"
+    kind, dev = _parse_spec(b.kind, b.spec)  # checked when the file was read
     if b.kind == "can":
-        from companion.drivers.can_bus import parse_spec  # checked when the file was read
-        kind, kw = parse_spec(b.spec)
-        rest = kw["channel"]
+        dev = dev["channel"]
         if kind == "slcan":
-            _check_tty(path, key, rest)
-        elif kind == "socketcan" and not os.path.exists(f"/sys/class/net/{rest}"):
-            raise RobotFileError(path, key, f"no network interface {rest!r} (ip link show; ip link set "
-                                 f"{rest} up type can bitrate 1000000)")
+            _check_tty(path, key, dev)
+        elif kind == "socketcan" and not os.path.exists(f"/sys/class/net/{dev}"):
+            raise RobotFileError(path, key, f"no network interface {dev!r} (ip link show; ip link set "
+                                 f"{dev} up type can bitrate 1000000)")
         return
-    if b.spec.startswith("unix:"):  # the emulator's I2C bus (sitl/devices)
-        sock = b.spec[5:]
-        if not (os.path.exists(sock) and stat.S_ISSOCK(os.stat(sock).st_mode)):
-            raise RobotFileError(path, key, f"{sock} is not a Unix socket (is the emulator running?)")
+    if kind == "unix":  # the emulator's I2C bus (sitl/devices)
+        if not (os.path.exists(dev) and stat.S_ISSOCK(os.stat(dev).st_mode)):
+            raise RobotFileError(path, key, f"{dev} is not a Unix socket (is the emulator running?)")
         return
-    dev = b.spec if b.spec.startswith("/") else f"/dev/i2c-{b.spec}"
     if not os.path.exists(dev):
         raise RobotFileError(path, key, f"{dev} does not exist (i2c-dev not loaded, or another bus number)")
     if not stat.S_ISCHR(os.stat(dev).st_mode):

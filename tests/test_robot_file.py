@@ -114,6 +114,18 @@ def test_a_device_on_a_bus_that_is_not_declared_or_of_the_wrong_kind(tmp_path):
     refused(variant(tmp_path, 'kind = "can"', 'kind = "spi"'), "buses.can.kind", "can, i2c")
 
 
+def test_an_i2c_spec_of_no_form_the_bus_takes_is_refused_as_the_file_loads(tmp_path):
+    """companion/drivers/i2c_bus.py parse_spec, as open_i2c and check_ports read it."""
+    from companion.drivers.i2c_bus import parse_spec
+    for bad, why in (("i2c-1", "expected '/dev/i2c-N'"), ("unix:", "socket path"), ("/tmp/i2c", "expected")):
+        refused(variant(tmp_path, 'spec = "/dev/i2c-1"', f'spec = "{bad}"'), "buses.i2c.spec", why)
+        with pytest.raises(ValueError, match=why):
+            parse_spec(bad)
+    assert parse_spec("1") == parse_spec("/dev/i2c-1") == ("i2c-dev", "/dev/i2c-1")
+    assert parse_spec("unix:/tmp/x.sock") == ("unix", "/tmp/x.sock")
+    assert rf.load(variant(tmp_path, 'spec = "/dev/i2c-1"', 'spec = "1"')).buses["i2c"].spec == "1"
+
+
 def test_two_devices_giving_the_same_role_are_refused(tmp_path):
     p = variant(tmp_path, "[devices.imu]", '[devices.uwb2]\ndriver = "nlink"\nport = "/dev/ttyUSB3"\n\n[devices.imu]')
     refused(p, "devices.uwb2", "second device", "devices.uwb")
@@ -216,3 +228,8 @@ def test_a_port_that_does_not_exist_or_is_not_a_tty_is_named(tmp_path, ports):
     with pytest.raises(rf.RobotFileError) as ei:
         rf.check_ports(_ports(tmp_path, uwb, imu, can, str(plain)))
     assert ei.value.key == "buses.i2c.spec" and "not a Unix socket" in ei.value.reason
+    text = (tmp_path / "robot.toml").read_text().replace(f'"unix:{plain}"', '"9999"')  # a bus number
+    (tmp_path / "robot.toml").write_text(text)
+    with pytest.raises(rf.RobotFileError) as ei:
+        rf.check_ports(rf.load(tmp_path / "robot.toml"))
+    assert ei.value.key == "buses.i2c.spec" and ei.value.reason.startswith("/dev/i2c-9999 does not exist")

@@ -3,6 +3,7 @@ bus over a Unix datagram socket (sitl/devices/baro_emu.py serves one).
 
     open_i2c("/dev/i2c-1") or open_i2c("1")   -> smbus2.SMBus
     open_i2c("unix:/tmp/wallclimb-emu/i2c")   -> UnixI2cClient
+    parse_spec(spec)                          -> ("i2c-dev" | "unix", path), ValueError if neither
 
 Both offer what the drivers use: read_byte_data, write_byte_data, read_i2c_block_data,
 write_i2c_block_data (SMBus block transfers: at most 32 bytes), close. Every failure is an
@@ -128,16 +129,27 @@ class UnixI2cClient:
         self.close()
 
 
-def open_i2c(spec: str, *, timeout_s: float = 0.1):
-    """"/dev/i2c-1" or "1" -> smbus2.SMBus (i2c-dev); "unix:/path" -> UnixI2cClient.
-    ValueError for a spec of neither form; OSError when the bus cannot be opened."""
+def parse_spec(spec: str) -> tuple[str, str]:
+    """"/dev/i2c-1" or "1" -> ("i2c-dev", "/dev/i2c-1"); "unix:/path" -> ("unix", "/path").
+    ValueError for a spec of neither form (the robot file checks it as it loads)."""
     spec = str(spec).strip()
     if spec.startswith(UNIX_PREFIX):
         path = spec[len(UNIX_PREFIX):]
         if not path:
             raise ValueError("I2C spec 'unix:' needs a socket path: unix:/path/to.sock")
-        return UnixI2cClient(path, timeout_s=timeout_s)
-    if spec.isdigit() or spec.startswith("/dev/"):
-        import smbus2  # aboard only: the socket bus needs nothing beyond the standard library
-        return smbus2.SMBus(int(spec) if spec.isdigit() else spec)
+        return "unix", path
+    if spec.isdigit():
+        return "i2c-dev", f"/dev/i2c-{int(spec)}"
+    if spec.startswith("/dev/"):
+        return "i2c-dev", spec
     raise ValueError(f"I2C spec {spec!r}: expected '/dev/i2c-N', 'N' or 'unix:/path/to.sock'")
+
+
+def open_i2c(spec: str, *, timeout_s: float = 0.1):
+    """"/dev/i2c-1" or "1" -> smbus2.SMBus (i2c-dev); "unix:/path" -> UnixI2cClient.
+    ValueError for a spec of neither form (parse_spec); OSError when the bus cannot be opened."""
+    kind, path = parse_spec(spec)
+    if kind == "unix":
+        return UnixI2cClient(path, timeout_s=timeout_s)
+    import smbus2  # aboard only: the socket bus needs nothing beyond the standard library
+    return smbus2.SMBus(path)
