@@ -10,8 +10,10 @@ wall can show); an implausible one is dropped before the estimator and counted. 
   (``driver_fault``: the driver's ``fault``, or ``status.fault`` of a motor controller),
   ``gone`` while its port is closed and being re-opened (companion/robot_devices.py).
 Every change of state is an event (severity, text) for the companion's log and STATUSTEXT;
-``faults`` names the devices not ok (the device failsafe, companion/failsafe.py, and the
-pre-arm check read it) and ``unhealthy_bits`` the SYS_STATUS sensor bits they clear.
+``faults`` names the devices silent, faulted or gone, not those still waiting for their first
+reading (the device failsafe, companion/failsafe.py, and the pre-arm check read it: start-up
+waits for the others, ``ready``), and ``unhealthy_bits`` the SYS_STATUS sensor bits of every
+device not ok, waiting included.
 Records are stamped on the host's clock (companion/drivers/__init__.py); so is ``now``.
 """
 
@@ -95,11 +97,13 @@ class DeviceHealth:
     def saw(self, name: str, recs: list) -> list:
         """The plausible ones of a device's readings (counted); the others are dropped."""
         d = self.devices[name]
-        out = [r for r in recs if plausible(r, self.p)]
+        good = [plausible(r, self.p) for r in recs]
+        out = [r for r, g in zip(recs, good) if g]
         if len(out) < len(recs):
-            d.implausible += len(recs) - len(out)
-            if d.implausible == len(recs) - len(out):  # the first: say it once, the count is kept
-                self.events.append(("warning", f"device {name}: implausible reading dropped ({recs[0]!r:.80})"))
+            dropped = [r for r, g in zip(recs, good) if not g]
+            d.implausible += len(dropped)
+            if d.implausible == len(dropped):  # the first: say it once, the count is kept
+                self.events.append(("warning", f"device {name}: implausible reading dropped ({dropped[0]!r:.80})"))
         if out:
             d.good += len(out)
             d.last_good_s = self.clock()
@@ -151,10 +155,10 @@ class DeviceHealth:
             if old != "waiting":
                 self.events.append(("info", f"device {d.name}: ok again"))
             return
+        # not "waiting": update() never moves a device into it, a device only starts there
         why = {"silent": f"silent for {self.p.fs_dev_silent_s:g} s" if old != "waiting" else "silent",
-               "faulted": f"fault: {d.fault}", "gone": "port closed, re-opening",
-               "waiting": "waiting"}[new]
-        self.events.append(("error" if new in ("faulted", "gone", "silent") else "info", f"device {d.name}: {why}"))
+               "faulted": f"fault: {d.fault}", "gone": "port closed, re-opening"}[new]
+        self.events.append(("error", f"device {d.name}: {why}"))
 
     @property
     def ready(self) -> bool:

@@ -69,6 +69,14 @@ def test_waiting_ok_silent_ok_again_faulted_with_events_and_bits(manual_clock):
     assert ("info", "device imu: ok again") in h.events and h.events[-1] == ("error", "device gauge: fault: over-temperature")
 
 
+def test_the_implausible_reading_said_is_the_first_one_dropped(manual_clock):
+    h = DeviceHealth(P, ROLES, manual_clock)
+    good, bad = PressureMeasurement(0.0, 2000.0), PressureMeasurement(0.0, 101325.0)
+    assert h.saw("gauge", [good, bad, bad]) == [good]
+    assert h.devices["gauge"].implausible == 2 and h.devices["gauge"].good == 1
+    assert h.events == [("warning", f"device gauge: implausible reading dropped ({bad!r:.80})")]
+
+
 def test_a_silent_device_holds_the_robot_with_suction_and_says_so(manual_clock):
     """The companion on RobotHardware with a device monitor: the IMU falls silent, the device
     failsafe takes HOLD (tracks stopped), the fan is not lowered, the log and the ground station
