@@ -224,11 +224,9 @@ def open_robot(robot: RobotFile, params: Params | None = None, *,
             built[name] = _build(robot.devices[name], buses, clock)
         built = {n: built[n] for n in robot.devices}  # the file's order
         # read every period: the sensors, and a motor controller whose measurements() polls its status
+        # (VescFan: no records, its status answers are how we know it is there)
         sensing = [n for n, drv in built.items() if hasattr(drv, "measurements")]
-        watched = {n: robot.devices[n].roles for n in sensing}
-        if hasattr(fan, "status"):  # its status answers are how we know it is there
-            watched[fan_name] = robot.devices[fan_name].roles
-        health = DeviceHealth(p, watched, clock)
+        health = DeviceHealth(p, {n: robot.devices[n].roles for n in sensing}, clock)
         hw = RobotHardware(p, [built[n] for n in sensing], tracks, fan, robot.start, clock=clock,
                            health=health, names=sensing, actuator_names=(tracks_name, fan_name),
                            owned=tuple(buses.open.values()))
@@ -249,9 +247,11 @@ class StartupFan:
     def __init__(self, p: Params) -> None:
         self.p = p
         suction = SuctionController(p)
-        psis = [2.0 * math.pi * k / HEADINGS for k in range(HEADINGS)]
-        self.dp_min_pa = max(suction.model.dp_min(psi) for psi in psis)  # the suction failsafe's threshold
-        self.hold_rpm = max(suction.initial_fan_rpm(suction.setpoint(psi)[0]) for psi in psis)
+        self.dp_min_pa = self.hold_rpm = -math.inf  # the suction failsafe's threshold, the holding speed
+        for k in range(HEADINGS):
+            sp, dp_min = suction.setpoint(2.0 * math.pi * k / HEADINGS)
+            self.dp_min_pa = max(self.dp_min_pa, dp_min)
+            self.hold_rpm = max(self.hold_rpm, suction.initial_fan_rpm(sp))
 
     def rpm(self, dp_pa: float | None) -> float:
         """``dp_pa``: the last sample's chamber pressure (None before any: unknown; the robot's

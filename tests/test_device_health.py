@@ -357,6 +357,23 @@ def test_the_tracks_are_armed_and_the_fan_commanded_before_any_other_device_is_o
         hw.close()
 
 
+def test_a_fan_controller_that_polls_its_status_is_watched_once(recording_robot, monkeypatch):
+    """VescFan has measurements() (it polls its status, no records): read every period and
+    watched among the sensors, its status answers its good readings."""
+    from types import SimpleNamespace
+    robot, events, doubles = recording_robot
+    monkeypatch.setattr(rd, "check_ports", lambda robot, names=None: None)
+    fan = doubles["fan"]
+    fan.measurements, fan.close = lambda timeout_s=0.0: [], lambda: None
+    fan.status = SimpleNamespace(last_rx_s=math.nan, fault=None)
+    hw = rd.open_robot(robot)
+    try:
+        assert hw.names == ["uwb", "imu", "gauge", "tracks", "fan"] and hw.sensors[-1] is fan
+        assert list(hw.health.devices) == hw.names
+    finally:
+        hw.close()
+
+
 def test_a_missing_serial_device_stops_the_start_up_after_the_tracks_and_fan_are_commanded(
         recording_robot, tmp_path):
     """The real port checks: the SLCAN adapter is there (a pty), the UWB tag too, the IMU's tty
