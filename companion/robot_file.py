@@ -32,7 +32,7 @@ import os
 import stat
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Iterable, Mapping
 
 from common.params import Params, read_toml, spec
 import companion.params  # noqa: F401  (the tables a robot file may name must be registered)
@@ -71,13 +71,12 @@ class Opt:
 @dataclass(frozen=True)
 class DriverSpec:
     """A driver the robot file may name. ``attach``: 'serial' (port = a tty), 'i2c' or 'can'
-    (bus = a [buses] name of that kind). ``calibration`` None: passed to the driver as given,
-    which checks it (its constructor's own keywords)."""
+    (bus = a [buses] name of that kind)."""
     module: str  # where it lives (messages say so when it is missing)
     roles: tuple[str, ...]
     attach: str
     options: Mapping[str, Opt] = field(default_factory=dict)
-    calibration: Mapping[str, Opt] | None = field(default_factory=dict)
+    calibration: Mapping[str, Opt] = field(default_factory=dict)
     doc: str = ""
 
 
@@ -223,6 +222,12 @@ def _params(path, data: Mapping, base: Params) -> Params:
         raise RobotFileError(path, "params", str(e)) from None
 
 
+def _parse_spec(kind: str, sp: str):
+    """A bus's spec parsed by its driver module (ValueError when it is of no form it takes)."""
+    from companion.drivers import can_bus, i2c_bus
+    return (can_bus if kind == "can" else i2c_bus).parse_spec(sp)
+
+
 def _buses(path, data: Mapping) -> dict[str, Bus]:
     out = {}
     for name, t in _table(path, "buses", data).items():
@@ -236,12 +241,10 @@ def _buses(path, data: Mapping) -> dict[str, Bus]:
         if not isinstance(sp, str) or not sp:
             raise RobotFileError(path, f"buses.{name}.spec", "missing (a string: 'slcan:/dev/ttyACM0@1000000', "
                                  "'socketcan:can0', '/dev/i2c-1', 'unix:/path')")
-        if kind == "can":
-            from companion.drivers.can_bus import parse_spec
-            try:
-                parse_spec(sp)
-            except ValueError as e:
-                raise RobotFileError(path, f"buses.{name}.spec", str(e)) from None
+        try:
+            _parse_spec(kind, sp)
+        except ValueError as e:
+            raise RobotFileError(path, f"buses.{name}.spec", str(e)) from None
         out[name] = Bus(name, kind, sp)
     return out
 
@@ -267,11 +270,7 @@ def _device(path, name: str, t: Mapping, buses: Mapping[str, Bus]) -> Device:
                                  f"{d.attach!r} (defined: {', '.join(have) or 'none'})")
     cal = _table(path, f"{key}.calibration", t.pop("calibration", {}))
     options = _values(path, key, t, d.options)
-    if d.calibration is None:  # the driver's own keywords: numbers, checked by the driver
-        calib = {k: _value(path, f"{key}.calibration.{k}", v, Opt("-", -math.inf, math.inf))
-                 for k, v in cal.items()}
-    else:
-        calib = _values(path, f"{key}.calibration", cal, d.calibration)
+    calib = _values(path, f"{key}.calibration", cal, d.calibration)
     return Device(name, drv, d.roles, port, bus, options, calib)
 
 
@@ -366,22 +365,19 @@ def _check_tty(path, key: str, tty: str) -> None:
 
 def _check_bus(path, b: Bus) -> None:
     key = f"buses.{b.name}.spec"
+    kind, dev = _parse_spec(b.kind, b.spec)  # checked when the file was read
     if b.kind == "can":
-        from companion.drivers.can_bus import parse_spec  # checked when the file was read
-        kind, kw = parse_spec(b.spec)
-        rest = kw["channel"]
+        dev = dev["channel"]
         if kind == "slcan":
-            _check_tty(path, key, rest)
-        elif kind == "socketcan" and not os.path.exists(f"/sys/class/net/{rest}"):
-            raise RobotFileError(path, key, f"no network interface {rest!r} (ip link show; ip link set "
-                                 f"{rest} up type can bitrate 1000000)")
+            _check_tty(path, key, dev)
+        elif kind == "socketcan" and not os.path.exists(f"/sys/class/net/{dev}"):
+            raise RobotFileError(path, key, f"no network interface {dev!r} (ip link show; ip link set "
+                                 f"{dev} up type can bitrate 1000000)")
         return
-    if b.spec.startswith("unix:"):  # the emulator's I2C bus (sitl/devices)
-        sock = b.spec[5:]
-        if not (os.path.exists(sock) and stat.S_ISSOCK(os.stat(sock).st_mode)):
-            raise RobotFileError(path, key, f"{sock} is not a Unix socket (is the emulator running?)")
+    if kind == "unix":  # the emulator's I2C bus (sitl/devices)
+        if not (os.path.exists(dev) and stat.S_ISSOCK(os.stat(dev).st_mode)):
+            raise RobotFileError(path, key, f"{dev} is not a Unix socket (is the emulator running?)")
         return
-    dev = b.spec if b.spec.startswith("/") else f"/dev/i2c-{b.spec}"
     if not os.path.exists(dev):
         raise RobotFileError(path, key, f"{dev} does not exist (i2c-dev not loaded, or another bus number)")
     if not stat.S_ISCHR(os.stat(dev).st_mode):
@@ -390,11 +386,13 @@ def _check_bus(path, b: Bus) -> None:
         raise RobotFileError(path, key, f"{dev}: permission denied (the companion's user needs group i2c)")
 
 
-def check_ports(robot: RobotFile) -> None:
-    """Each serial port a tty, each bus present; raises RobotFileError naming the key."""
-    for d in robot.devices.values():
+def check_ports(robot: RobotFile, names: Iterable[str] | None = None) -> None:
+    """Each serial port a tty, each bus present, of the devices ``names`` (default: all) and
+    the buses they are on; raises RobotFileError naming the key."""
+    devices = [robot.devices[n] for n in names] if names is not None else list(robot.devices.values())
+    for d in devices:
         if d.port is not None:
             _check_tty(robot.path, f"devices.{d.name}.port", d.port)
     for b in robot.buses.values():
-        if any(d.bus == b.name for d in robot.devices.values()):
+        if any(d.bus == b.name for d in devices):
             _check_bus(robot.path, b)
