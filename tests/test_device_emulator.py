@@ -117,3 +117,31 @@ def test_the_estimator_on_the_emulated_tag_and_imu_follows_the_truth(tmp_path, m
 
 def _absent(d, ctx):
     raise ImportError("not in this test")
+
+
+def test_the_emulators_log_reads_back_on_its_own_clock(tmp_path, monkeypatch):
+    """The truth log's clock survives the origin the run adds: the events and the series read
+    back at the run's times (sim time from 0), not at the epoch's (a clock record holding only
+    the origin once read back with epoch 0: events at 1.77e9 s)."""
+    import sitl.devices.emulator as em
+    from companion.mcap_recover import read_log
+    from companion.mcaplog import SIM_EPOCH_NS
+    for drv in list(em.EMULATORS):
+        monkeypatch.setitem(em.EMULATORS, drv, _absent)
+    robot = robot_in(tmp_path)
+    p, start, _, belief = load_world(robot, None, [], 3)
+    log = tmp_path / "truth.mcap"
+    emu = DeviceEmulator(robot, p, start, belief=belief, log_path=log, allow_missing=True, say=lambda s: None)
+    reason = emu.run(0.3)
+    t_end = emu.world.truth().t_s
+    emu.close(reason)
+    lg = read_log(log)
+    assert lg.epoch_ns == SIM_EPOCH_NS
+    clock = lg.metadata["clock"]
+    assert int(clock["epoch_ns"]) == SIM_EPOCH_NS and clock["time_base"] == "sim"
+    assert float(clock["monotonic_origin_s"]) > 0
+    times = [e.t_s for e in lg.events]
+    assert len(times) == 2 and times[0] == pytest.approx(0.0, abs=1e-6)
+    assert times[-1] == pytest.approx(t_end, abs=1e-6) and 0.29 <= t_end <= 0.31
+    t = lg.series["/truth"]["t_s"]
+    assert t[0] == pytest.approx(0.0, abs=1e-9) and t[-1] <= t_end

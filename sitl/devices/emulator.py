@@ -260,7 +260,10 @@ class DeviceEmulator:
         clock = self.clock
         t0 = clock()
         if self.log is not None:
-            self.log.metadata("clock", {"monotonic_origin_s": repr(t0)})
+            # the whole clock again, the origin added: a reader keeps one record of a name
+            # (companion/mcap_recover.py, the last), and each says what McapLog's first did
+            self.log.metadata("clock", {"epoch_ns": self.log.epoch_ns, "time_base": "sim",
+                                        "monotonic_origin_s": repr(t0)})
             self.log.event(0.0, f"sitl devices start: {self.robot.name}" +
                            (f" (without {', '.join(self.missing)})" if self.missing else ""))
         log_every = max(1, int(round(1.0 / (self.p.log_rate_hz * self.step_s))))
