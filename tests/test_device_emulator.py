@@ -145,3 +145,30 @@ def test_the_emulators_log_reads_back_on_its_own_clock(tmp_path, monkeypatch):
     assert times[-1] == pytest.approx(t_end, abs=1e-6) and 0.29 <= t_end <= 0.31
     t = lg.series["/truth"]["t_s"]
     assert t[0] == pytest.approx(0.0, abs=1e-9) and t[-1] <= t_end
+
+
+@pytest.mark.parametrize("step_ms", [2.5, 0.5, 0.0, -5.0])
+def test_a_step_not_a_whole_number_of_plant_periods_is_refused(tmp_path, step_ms):
+    """The plant steps whole periods (1 ms at plant_rate_hz 1000): a 2.5 ms step ran it at
+    0.8x real time, silently. Refused before any port is made; the command line exits 2."""
+    from sitl.devices.emulator import main
+    robot = robot_in(tmp_path)
+    p, start, _, belief = load_world(robot, None, [], 3)
+    assert p.plant_rate_hz == 1000.0
+    with pytest.raises(ValueError, match=r"whole periods of 1 ms .* one of 1, 2, 3, \.\.\. ms"):
+        DeviceEmulator(robot, p, start, belief=belief, step_s=step_ms / 1000.0)
+    assert not (tmp_path / "uwb").exists()
+    assert main(["--robot", str(robot.path), "--step-ms", str(step_ms)]) == 2
+    assert not (tmp_path / "uwb").exists()
+
+
+def test_a_step_of_whole_plant_periods_is_taken(tmp_path, monkeypatch):
+    import sitl.devices.emulator as em
+    for drv in list(em.EMULATORS):
+        monkeypatch.setitem(em.EMULATORS, drv, _absent)
+    robot = robot_in(tmp_path)
+    p, start, _, belief = load_world(robot, None, [], 3)
+    for step_ms in (1.0, 2.0, 5.0, 10.0):
+        emu = DeviceEmulator(robot, p, start, belief=belief, step_s=step_ms / 1000.0, allow_missing=True)
+        assert emu.step_s == step_ms / 1000.0
+        emu.close()

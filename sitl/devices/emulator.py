@@ -147,6 +147,18 @@ EMULATORS: dict[str, type] = {"nlink": _Uwb, "witmotion": _Imu, "bmp3xx": _Gauge
                               "vesc_can": _Fan}
 
 
+def _whole_plant_steps(step_s: float, plant_rate_hz: float) -> float:
+    """``step_s`` if it is a whole number of plant periods, else ValueError: the plant steps
+    whole periods, so any other step runs it slower or faster than real time."""
+    n = round(step_s * plant_rate_hz)
+    if n < 1 or abs(step_s * plant_rate_hz - n) > 1e-6:
+        ms = 1000.0 / plant_rate_hz
+        raise ValueError(f"step {step_s * 1000.0:g} ms: the plant steps whole periods of {ms:g} ms "
+                         f"(plant_rate_hz {plant_rate_hz:g}), so the step is one of {ms:g}, {2 * ms:g}, "
+                         f"{3 * ms:g}, ... ms")
+    return step_s
+
+
 class DeviceEmulator:
     """The plant in real time behind the robot file's devices (module docstring)."""
 
@@ -156,7 +168,7 @@ class DeviceEmulator:
                  say: Callable[[str], None] = lambda s: print(f"sitl devices: {s}", file=sys.stderr, flush=True),
                  clock: Callable[[], float] = time.monotonic) -> None:
         self.robot, self.p, self.say, self.clock, self.name = robot, p, say, clock, name
-        self.step_s = step_s
+        self.step_s = _whole_plant_steps(step_s, p.plant_rate_hz)
         self.n_sub = max(1, int(round(step_s * p.plant_rate_hz)))
         self.world = SimWorld(p, Pose(*start), wire=False, belief=belief if belief is not None else robot.params)
         self.cmd = self.world.cmd  # (omega1, omega2, fan): what the plant is given
@@ -331,7 +343,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, help="end after this much time (s)")
     ap.add_argument("--log", help="MCAP log of the truth and the set-points")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE")
-    ap.add_argument("--step-ms", type=float, default=STEP_S * 1000.0, help="the loop's step (ms)")
+    ap.add_argument("--step-ms", type=float, default=STEP_S * 1000.0, help="the loop's step (ms): a whole number of plant periods (1000 / plant_rate_hz ms)")
     ap.add_argument("--allow-missing", action="store_true",
                     help="run without the devices whose emulator is not in this tree (their set-points held)")
     a = ap.parse_args(argv)
