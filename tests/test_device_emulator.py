@@ -172,3 +172,20 @@ def test_a_step_of_whole_plant_periods_is_taken(tmp_path, monkeypatch):
         emu = DeviceEmulator(robot, p, start, belief=belief, step_s=step_ms / 1000.0, allow_missing=True)
         assert emu.step_s == step_ms / 1000.0
         emu.close()
+
+
+def test_the_world_is_given_what_the_motor_controllers_hold(tmp_path, monkeypatch):
+    """Each step commands the world (SimWorld.command, then step and observe): world.cmd is
+    the set-points the plant ran on, not the start's."""
+    import sitl.devices.emulator as em
+    for drv in list(em.EMULATORS):
+        monkeypatch.setitem(em.EMULATORS, drv, _absent)
+    robot = robot_in(tmp_path)
+    p, start, _, belief = load_world(robot, None, [], 3)
+    emu = DeviceEmulator(robot, p, start, belief=belief, allow_missing=True)
+    assert emu.world.cmd == (0.0, 0.0, emu.world.initial_fan_rpm)
+    monkeypatch.setattr(emu, "actuators", lambda t_s: (0.5, -0.5, 0.9 * emu.world.initial_fan_rpm))
+    emu.step(0.0)
+    assert emu.world.cmd == (0.5, -0.5, 0.9 * emu.world.initial_fan_rpm)
+    assert emu.world.truth().t_s == pytest.approx(emu.step_s)
+    emu.close()

@@ -169,15 +169,12 @@ class DeviceEmulator:
                  clock: Callable[[], float] = time.monotonic) -> None:
         self.robot, self.p, self.say, self.clock, self.name = robot, p, say, clock, name
         self.step_s = _whole_plant_steps(step_s, p.plant_rate_hz)
-        self.n_sub = max(1, int(round(step_s * p.plant_rate_hz)))
         self.world = SimWorld(p, Pose(*start), wire=False, belief=belief if belief is not None else robot.params)
-        self.cmd = self.world.cmd  # (omega1, omega2, fan): what the plant is given
         self.devices: dict[str, _Emu] = {}
         self.missing: list[str] = []
         self._nodes: dict[str, list] = {}
         self.adapters: dict[str, Any] = {}
         self.behind_steps = 0  # plant steps taken late, to catch up with the wall clock
-        self.stats_ = {"records": 0, "dropped_bytes": 0}
         try:
             for dname, d in robot.devices.items():
                 try:
@@ -252,17 +249,16 @@ class DeviceEmulator:
             a.service(t_s)
         for dev in self.devices.values():
             dev.service(t_s)
-        self.cmd = self.actuators(t_s)
-        self.world.plant.step(*self.cmd, self.n_sub)
+        self.world.command(*self.actuators(t_s))
+        self.world.step(self.step_s)
         tr = self.world.truth()
         fan = self.by_role.get("fan")
         if fan is not None:
             fan.measured(tr.fan_rpm)
-        for rec in self.world.sensors.poll(tr):
+        for rec in self.world.observe(tr):
             dev = self.by_role.get(ROLE_OF.get(type(rec)))
             if dev is not None:
                 dev.take(rec)
-                self.stats_["records"] += 1
         for a in self.adapters.values():
             a.service(tr.t_s)  # the nodes' answers at the new time
         return [n for n, _ in self.world.new_events() if n in ENDING]
@@ -290,10 +286,10 @@ class DeviceEmulator:
                 time.sleep(lag)
             elif -lag > MAX_CATCH_UP_STEPS * self.step_s:
                 self.behind_steps += 1
-            tr = self.world.truth()
             if self.log is not None and k % log_every == 0:
+                tr = self.world.truth()
                 self.log.write("/truth", tr.t_s, [getattr(tr, f) for f in TRUTH_FIELDS])
-                self.log.write("/commands", tr.t_s, self.cmd)
+                self.log.write("/commands", tr.t_s, self.world.cmd)
                 self.log.write_pose(tr.t_s, tr.x_m, tr.y_m, tr.psi_rad)
             ended = self.step(t)
             k += 1
