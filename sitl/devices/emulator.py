@@ -23,8 +23,9 @@ the plant can show), the fan's the VESC's (0 once its command timeout released i
 Time: simulated time is wall time since the start (the plant steps exactly what passed, in
 whole plant steps); the truth goes to the MCAP log (--log, as ``sitl serve``'s: /truth,
 /commands, events) with ``monotonic_origin_s`` in its metadata, the host's monotonic clock at
-sim time 0, so the companion's log (which records its own origin) lines up with it. At the end
-the log gets the run's pressure metrics (sitl/metrics.py) and the reasons it ended.
+sim time 0, so the companion's log (which records its own origin) lines up with it. A plant
+event that ends the run is an error event; at the end a run-end event says why the run ended
+and how many steps were taken late, if any were.
 """
 
 from __future__ import annotations
@@ -47,7 +48,10 @@ from sitl.world import TRUTH_FIELDS, SimWorld
 CMD_FIELDS = ("omega1_cmd_rps", "omega2_cmd_rps", "fan_cmd_rpm")
 ENDING = ("detached", "tipped", "slid")  # plant events after which the run has no meaning
 STEP_S = 0.005  # 200 Hz: a set-point sent every 10 ms reaches the plant within half a period
-MAX_CATCH_UP_STEPS = 20  # behind by more than this, the plant steps the time at once (counted)
+#: a step that starts more than this many steps behind the wall clock is counted late
+#: (behind_steps, in the run-end event); late or not, the loop does not sleep until it has
+#: caught up, one step_s of plant time per step
+MAX_CATCH_UP_STEPS = 20
 ROLE_OF = {UwbMeasurement: "uwb", ImuMeasurement: "imu", PressureMeasurement: "gauge", EncoderMeasurement: "encoders"}
 
 
