@@ -17,13 +17,15 @@ simulated hardware (``make demo``'s path, sitl/mission_job.py).
    ``mission_job`` (lockstep, simulated hardware) and the two sets of figures printed side by
    side with their ratios. The issue's target: within 10% on the truth. Both at a robot's
    speed, and both wait --settle s after the first heartbeat (SETTLE_S says why).
-Every wait is bounded by --timeout (wall time); both processes are killed on any exit path.
-Exit status 0 when the mission completed.
+Each flight, the emulated one and the simulated one, is bounded by --timeout (wall time); both
+processes are killed on any exit path. Stdout is one JSON document (the flights' progress and
+mission_job's own printout go to stderr). Exit status 0 when the mission completed.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import re
@@ -135,11 +137,21 @@ def _fly_emulated(a, robot: Path, log: Path, comp_log: Path, tmp: Path, deadline
     return res
 
 
+def _truth_figures(res: dict) -> tuple[dict, str | None]:
+    """A run's truth figures ({} if it has none) and why, if its log was unreadable
+    (mission_job's _tracking_truth then gives the text "unreadable: ...")."""
+    v = res.get("tracking_truth_vs_reference", {})
+    return (v, None) if isinstance(v, dict) else ({}, str(v))
+
+
 def compare(emulated: dict, simulated: dict) -> dict:
-    """Each truth figure of both runs and emulated / simulated."""
-    a = emulated.get("tracking_truth_vs_reference", {})
-    b = simulated.get("tracking_truth_vs_reference", {})
+    """Each truth figure of both runs and emulated / simulated; ``unreadable``: the run whose
+    truth could not be read, and why."""
+    (a, why_a), (b, why_b) = _truth_figures(emulated), _truth_figures(simulated)
     out = {}
+    unreadable = {k: why for k, why in (("emulated", why_a), ("simulated", why_b)) if why is not None}
+    if unreadable:
+        out["unreadable"] = unreadable
     for k in COMPARED:
         x, y = a.get(k), b.get(k)
         ratio = round(x / y, 3) if isinstance(x, float) and isinstance(y, float) and y else None
@@ -153,7 +165,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--plan", default="paper_straight", help="a shipped plan (mission/plans) or a .plan file")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--log", help="the emulator's truth log (default runs/devices-PLAN-seedN.mcap)")
-    ap.add_argument("--timeout", type=float, default=180.0, help="wall-time bound of the emulated flight (s)")
+    ap.add_argument("--timeout", type=float, default=180.0,
+                    help="wall-time bound of each flight, the emulated one and the simulated one (s)")
     ap.add_argument("--no-compare", action="store_true", help="do not fly the simulated mission beside it")
     ap.add_argument("--settle", type=float, default=SETTLE_S, metavar="S",
                     help=f"wall time after the first heartbeat before the upload, in both runs (default {SETTLE_S:g})")
@@ -167,17 +180,19 @@ def main(argv: list[str] | None = None) -> int:
     comp_log = log.with_name(log.stem + "-companion.mcap")
     comp_log.unlink(missing_ok=True)  # the companion never overwrites a log (companion/logchannels.py open_log)
     t0 = time.monotonic()
-    with tempfile.TemporaryDirectory(prefix="wallclimb-emu-") as tmp:
-        robot = relocate(a.robot, Path(tmp))
-        res = _fly_emulated(a, robot, log, comp_log, Path(tmp), t0 + a.timeout)
-    res["job_wall_s"] = round(time.monotonic() - t0, 2)
-    result = {"emulated": res}
-    if not a.no_compare:
-        sim_log = log.with_name(log.stem.replace("devices-", "mission-") + ".mcap")
-        _ok, sim = mj.run(mj.build_parser().parse_args(["--plan", a.plan, "--seed", str(a.seed), "--speedup", "1",
-                                                        "--settle", str(a.settle), "--log", str(sim_log)]))
-        result["simulated"] = sim
-        result["truth_emulated_vs_simulated"] = compare(res, sim)
+    with contextlib.redirect_stdout(sys.stderr):  # mission_job's printout (its result too) is progress
+        with tempfile.TemporaryDirectory(prefix="wallclimb-emu-") as tmp:
+            robot = relocate(a.robot, Path(tmp))
+            res = _fly_emulated(a, robot, log, comp_log, Path(tmp), t0 + a.timeout)
+        res["job_wall_s"] = round(time.monotonic() - t0, 2)
+        result = {"emulated": res}
+        if not a.no_compare:
+            sim_log = log.with_name(log.stem.replace("devices-", "mission-") + ".mcap")
+            _ok, sim = mj.run(mj.build_parser().parse_args([
+                "--plan", a.plan, "--seed", str(a.seed), "--speedup", "1", "--settle", str(a.settle),
+                "--log", str(sim_log), "--timeout", str(a.timeout)]))
+            result["simulated"] = sim
+            result["truth_emulated_vs_simulated"] = compare(res, sim)
     print(json.dumps(result, indent=1))
     return 0 if res.get("completed") else 1
 
