@@ -97,11 +97,15 @@ DEFAULT_MSG_RATE_HZ, DEFAULT_MSG_BURST = 10.0, 50
 
 
 def open_log(path: Path, now_s: float, params: Params, extra: dict | None = None, *,
-             rotate: bool = True) -> McapLog:
+             rotate: bool = True, epoch_ns: int | None = None) -> McapLog:
     """The companion's MCAP log aboard: log_time = hardware time + the UTC time of hardware
-    time 0 (``now_s`` is the hardware time now), fsync every 2 s. A file already at ``path``
-    is never truncated: FileExistsError (companion/cli.py names logs so that none is taken)."""
-    epoch_ns = time.time_ns() - round(now_s * 1e9)
+    time 0 (``now_s`` is the hardware time now; ``epoch_ns``, when given, is that time: every
+    file a rotation opens takes the first file's, so one run keeps one time base even if the
+    wall clock was stepped meanwhile, e.g. by NTP after boot), fsync every 2 s. A file already
+    at ``path`` is never truncated: FileExistsError (companion/cli.py names logs so that none
+    is taken)."""
+    if epoch_ns is None:
+        epoch_ns = time.time_ns() - round(now_s * 1e9)
     log = McapLog(path, profile=PROFILE, epoch_ns=epoch_ns, fsync_period_s=2.0,
                   sigterm=False, overwrite=False)
     log.metadata("companion_clock", {"time_base": "hardware (Hardware.now, monotonic)",
@@ -113,7 +117,7 @@ def open_log(path: Path, now_s: float, params: Params, extra: dict | None = None
     log.msg_limits = (params.log_msg_rate_hz, params.log_msg_burst)  # read by CompanionLog
     if rotate:  # a new file once this one is full, the directory bounded (companion/logrotate.py)
         from companion.logrotate import MB, Rotation
-        log.rotation = Rotation(path, lambda p, t: open_log(p, t, params, extra, rotate=False),
+        log.rotation = Rotation(path, lambda p, t: open_log(p, t, params, extra, rotate=False, epoch_ns=epoch_ns),
                                 int(params.log_file_max_mb * MB), int(params.log_dir_max_mb * MB))
         log.rotation.live = log
         log.rotation.prune(path)

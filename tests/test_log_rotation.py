@@ -126,3 +126,23 @@ def test_opening_an_existing_log_refuses_to_truncate_it(tmp_path):
         open_log(path, 0.0, Params())
     assert path.read_bytes() == before
     assert make_reader(io.BytesIO(before)).get_summary() is not None
+
+
+def test_every_file_of_a_run_shares_the_first_files_time_base(tmp_path, monkeypatch):
+    """The epoch (UTC of hardware time 0) is taken once, by the first file: a rotated file
+    recomputed it from the wall clock, a few ms off, and an hour off after an NTP step."""
+    import time as _time
+    from companion.mcap_recover import read_log
+    wall = [1_800_000_000 * 10**9]
+    monkeypatch.setattr(_time, "time_ns", lambda: wall[0])
+    first = open_log(tmp_path / "companion-a.mcap", 5.0, Params())
+    clog = CompanionLog(first, 100.0, 50.0)
+    assert first.epoch_ns == wall[0] - 5 * 10**9
+    wall[0] += 3600 * 10**9 + 7_000_000  # the wall clock stepped (NTP), the hardware clock did not
+    clog._rotate(7.0)
+    second = clog.mcap
+    assert second is not first and second.epoch_ns == first.epoch_ns
+    clog.close(8.0)
+    lg = read_log(second.path)
+    assert lg.epoch_ns == first.epoch_ns and int(lg.metadata["companion_clock"]["epoch_ns"]) == first.epoch_ns
+    assert [round(e.t_s, 6) for e in lg.events][:1] == [7.0]
