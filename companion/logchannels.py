@@ -16,7 +16,9 @@ with bursts of log_msg_burst; a stored mission at a tenth of it), so a flood of 
 fill the disk; what is dropped is counted and logged ("log dropped N ..."), at the next record
 let through or within a second. A write that fails (OSError: the disk is full) stops the log,
 not the robot: the log is abandoned, every later call is a no-op, and ``on_stop(text)`` (the
-vehicle's STATUSTEXT) says so once.
+vehicle's STATUSTEXT) says so once. The abandoned file is no longer the log being written
+(ground stations may erase it, pruning may delete it) and ends as it was offered while being
+written (``end_abandoned``).
 ``sitl run`` writes these same channels through this same writer, beside the world's own
 (/truth, /tracking: sitl/world.py), so ``sitl review`` reads a run and a flight alike.
 """
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import time
 from pathlib import Path
 from typing import Callable
@@ -32,7 +35,7 @@ from typing import Callable
 from pymavlink.dialects.v20 import common as mavlink
 
 from companion.core import TickRecord
-from companion.mavlink.log_files import PROFILE  # what the log listing and the pruning look for
+from companion.mavlink.log_files import CLOSING_TAIL, PROFILE  # PROFILE: what the listing and pruning look for
 from companion.mcaplog import McapLog
 from companion.params import Params
 
@@ -108,6 +111,8 @@ def open_log(path: Path, now_s: float, params: Params, extra: dict | None = None
         epoch_ns = time.time_ns() - round(now_s * 1e9)
     log = McapLog(path, profile=PROFILE, epoch_ns=epoch_ns, fsync_period_s=2.0,
                   sigterm=False, overwrite=False)
+    st = os.stat(path, follow_symlinks=False)  # the file just created (never an existing one)
+    log.file_id = (st.st_dev, st.st_ino)  # end_abandoned touches this file and no other
     log.metadata("companion_clock", {"time_base": "hardware (Hardware.now, monotonic)",
                                      "epoch_ns": str(epoch_ns),
                                      "epoch_is": "UTC wall clock when hardware time was 0"})
@@ -122,6 +127,32 @@ def open_log(path: Path, now_s: float, params: Params, extra: dict | None = None
         log.rotation.live = log
         log.rotation.prune(path)
     return declare(log)
+
+
+def end_abandoned(log: McapLog) -> None:
+    """An abandoned log file (the disk was full) cut back to the bytes it had flushed whole and
+    ended in the log protocol's closing tail: the finished MCAP file (no summary) that ground
+    stations were offered while it was written (companion/mavlink/log_files.py), now offered
+    as it is. Only the file open_log made (``file_id``); best effort: if the disk takes no
+    tail, it ends at its last whole record (companion/mcap_recover.py reads it). What is cut
+    is the chunk being written when the write failed (under flush_period_s of log time)."""
+    want, n = getattr(log, "file_id", None), log.flushed_bytes
+    if want is None:
+        return
+    try:
+        fd = os.open(log.path, os.O_WRONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except OSError:
+        return
+    try:
+        st = os.fstat(fd)
+        if (st.st_dev, st.st_ino) == want and st.st_size >= n:
+            os.ftruncate(fd, n)
+            if os.pwrite(fd, CLOSING_TAIL, n) != len(CLOSING_TAIL):
+                os.ftruncate(fd, n)  # a torn tail: end at the last whole record
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 class RateLimit:
@@ -207,7 +238,10 @@ class CompanionLog:
 
     def _stop(self, e: OSError) -> None:
         self.stopped = f"log stopped: {e.strerror or e}"[:50]  # a STATUSTEXT holds 50 characters
-        self.mcap.abandon()
+        whole = self.mcap.finished  # closed whole (its rotation's next file would not open): kept
+        self.mcap.abandon()  # finished: LOG_ERASE and pruning no longer keep it as being written
+        if not whole:
+            end_abandoned(self.mcap)
         self._say_stopped()
 
     def _say_stopped(self) -> None:

@@ -125,7 +125,7 @@ class McapLog:
         self._pos = 0
         #: bytes handed to the OS at the last flush, whole records (the log protocol offers this much)
         self.flushed_bytes = 0
-        self.finished = False  # closed with its summary and footer (not abandoned)
+        self.finished = False  # no longer written: closed with its summary and footer, or abandoned
         self._rb = RecordBuilder()
         self._schemas: dict[int, Schema] = {}
         self._schema_ids: dict[tuple[str, str], int] = {}
@@ -377,9 +377,9 @@ class McapLog:
         self.finished = True
 
     def abandon(self) -> None:
-        """Stop writing without finishing the file (the disk is full: a write raised). What
-        reached the disk stays readable as far as it goes (companion/mcap_recover.py); the
-        descriptor is closed whatever the buffered bytes do."""
+        """Stop writing, the file unfinished (the disk is full: a write raised): ``finished``, no longer
+        written. What reached the disk stays readable (companion/mcap_recover.py); the fd is closed."""
+        self.finished = True  # also after a close that failed half-way
         if self._closed:
             return
         self._closed = True

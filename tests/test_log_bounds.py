@@ -210,3 +210,73 @@ def test_on_stop_set_after_the_log_stopped_still_reports_it(tmp_path):
     said = []
     log.on_stop = said.append
     assert said == ["log stopped: No space left on device"]
+
+
+def test_an_abandoned_log_is_no_longer_the_one_being_written(tmp_path):
+    """A log the full disk stopped is finished: not offered as being written, so LOG_ERASE
+    and pruning may delete it (they kept it for the rest of the run); its file ends as it was
+    offered while written (the bytes flushed whole and the closing tail), a finished MCAP file
+    that reads to its end."""
+    import io
+    from companion.logchannels import open_log
+    from companion.mavlink.log_files import CLOSING_TAIL, LogFiles
+    from companion.mcap_recover import read_log
+    first = open_log(tmp_path / "companion-a.mcap", 0.0, Params())
+    clog = CompanionLog(first, 100.0, 50.0)
+    for k in range(60):  # past a flush
+        clog.event(0.02 * k, f"before {k}", "info", source=f"s{k}")
+    first._f = FullDisk(first._f)  # nothing more reaches the disk
+    files = LogFiles(tmp_path, first)
+    (live,) = files.scan()
+    assert live.current and files.erasable() == []
+    fd = live.open()
+    offered = live.read(fd, 0, live.size)
+    os.close(fd)
+    for k in range(60, 200):
+        clog.event(0.02 * k, f"after {k}", "info", source=f"s{k}")
+    assert clog.stopped and first.finished
+    assert first.rotation.writing() == []
+    (gone,) = files.scan()
+    assert not gone.current and files.erasable() == [gone]
+    data = first.path.read_bytes()
+    assert data == offered and data.endswith(CLOSING_TAIL) and len(data) == first.flushed_bytes + len(CLOSING_TAIL)
+    texts = [json.loads(m.data)["message"] for _, ch, m in make_reader(io.BytesIO(data)).iter_messages()
+             if ch.topic == "/events"]
+    assert texts[0] == "before 0" and len(texts) >= 25
+    assert read_log(first.path).events[0].message == "before 0"
+    first.rotation.dir_max_bytes = 1  # nothing fits: pruning may take it now
+    assert first.rotation.prune(tmp_path / "companion-b.mcap") == ["companion-a.mcap"]
+    clog.close(5.0)  # harmless
+
+
+def test_only_the_file_open_log_made_is_ended(tmp_path):
+    """end_abandoned touches the file open_log created and no other: a log not opened by it,
+    or whose path now names another file, is left as it is."""
+    from companion.logchannels import end_abandoned, open_log
+    plain = declare(McapLog(tmp_path / "plain.mcap", sigterm=False))
+    plain.flush()
+    plain.abandon()
+    before = plain.path.read_bytes()
+    end_abandoned(plain)
+    assert plain.finished and plain.path.read_bytes() == before
+    log = open_log(tmp_path / "companion-a.mcap", 0.0, Params(), rotate=False)
+    log.flush()
+    log.abandon()
+    os.replace(plain.path, log.path)  # another file under its name
+    end_abandoned(log)
+    assert log.path.read_bytes() == before
+
+
+def test_a_log_closed_whole_before_it_stopped_is_kept_as_it_is(tmp_path):
+    """A rotation whose next file will not open closes the old file whole and then stops the
+    log (_guarded): that file keeps its summary, nothing is cut or appended."""
+    from companion.logchannels import open_log
+    first = open_log(tmp_path / "companion-a.mcap", 0.0, Params())
+    clog = CompanionLog(first, 100.0, 50.0)
+    clog.event(0.0, "one", "info")
+    first.close()
+    before = first.path.read_bytes()
+    clog._stop(OSError(errno.EACCES, os.strerror(errno.EACCES)))
+    assert clog.stopped and first.finished and first.path.read_bytes() == before
+    with open(first.path, "rb") as f:
+        assert make_reader(f).get_summary() is not None
