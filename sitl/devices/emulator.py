@@ -86,10 +86,7 @@ class _Imu(_Emu):
         from sitl.devices.witmotion_emu import WitMotionEmulator
         self.port = PtyPort(link=d.port)
         self.emu = WitMotionEmulator(self.port, wall_inclination_deg=ctx.p.gamma_deg, **d.calibration)
-        self.take = self.emu.emit
-
-    def service(self, t_s: float) -> None:
-        self.emu.poll()  # the driver's configuration writes
+        self.take = self.emu.emit  # which reads the driver's configuration writes first
 
     def close(self) -> None:
         self.port.close()
