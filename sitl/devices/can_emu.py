@@ -46,6 +46,14 @@ class CanNode(Protocol):
     def poll(self, t_s: float) -> list[can.Message]: ...
 
 
+def next_due(due_s: float, period_s: float, t_s: float, eps_s: float = 0.0) -> float:
+    """A node's next cyclic transmission: one period on from the last due time (no drift), or
+    one period from now when the polls fell behind (the missed slots skipped, no burst of
+    catch-up frames). ``eps_s``: a due time that close past ``t_s`` counts as passed too."""
+    nxt = due_s + period_s
+    return nxt if nxt > t_s + eps_s else t_s + period_s
+
+
 @dataclass
 class AdapterStats:
     commands: int = 0  # command lines handled

@@ -28,6 +28,7 @@ import can
 
 from companion.drivers import odrive_frames as F
 from common.messages import EncoderMeasurement
+from sitl.devices.can_emu import next_due
 
 TWO_PI = 2.0 * math.pi
 
@@ -127,20 +128,14 @@ class ODriveAxisEmu:
             self._next_hb, self._next_enc = t_s, t_s
         if t_s >= self._next_hb:
             out.append(self._heartbeat())
-            self._next_hb = _next(self._next_hb, self.heartbeat_period_s, t_s)
+            self._next_hb = next_due(self._next_hb, self.heartbeat_period_s, t_s)
         if t_s >= self._next_enc:
             out.append(F.encoder_estimates(self.node_id, self.pos_turns, self.vel_tps))
-            self._next_enc = _next(self._next_enc, self.encoder_period_s, t_s)
+            self._next_enc = next_due(self._next_enc, self.encoder_period_s, t_s)
         return out
 
     def _heartbeat(self) -> can.Message:
         return F.heartbeat(self.node_id, F.Heartbeat(self.axis_error, self.axis_state))
-
-
-def _next(due: float, period: float, t_s: float) -> float:
-    """The next due time on the period's grid; a late caller skips the missed slots."""
-    due += period
-    return due if due > t_s else t_s + period
 
 
 def track_axes(left_node: int = 0, right_node: int = 1, *, gear_ratio: float = 20.0,

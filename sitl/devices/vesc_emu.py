@@ -28,20 +28,13 @@ import math
 
 import can
 
-from sitl.devices.can_emu import BusBridge
+from sitl.devices.can_emu import BusBridge, next_due
 
 from companion.drivers.vesc_can import (BROADCAST_ID, SET_RPM, decode_set_rpm, encode_status_1, encode_status_4,
                                         encode_status_5, split_id)
 
 FAULTS = (None, "silent", "stall")
 _EPS_S = 1e-9  # polls on the period's multiples must not miss one to rounding
-
-
-def _after(due_s: float, period_s: float, t_s: float) -> float:
-    """The next transmission: one period on from the last due time (no drift), or from now when
-    the polls fell behind (no burst of catch-up frames)."""
-    nxt = due_s + period_s
-    return nxt if nxt > t_s + _EPS_S else t_s + period_s
 
 
 class VescNode:
@@ -88,10 +81,10 @@ class VescNode:
         self._update(t_s)
         out: list[can.Message] = []
         if t_s >= self._next - _EPS_S:
-            self._next = _after(self._next, self.period_s, t_s)
+            self._next = next_due(self._next, self.period_s, t_s, _EPS_S)
             out.append(self._status_1())
         if t_s >= self._next_slow - _EPS_S:
-            self._next_slow = _after(self._next_slow, self.slow_period_s, t_s)
+            self._next_slow = next_due(self._next_slow, self.slow_period_s, t_s, _EPS_S)
             out += [encode_status_4(self.controller_id, self.temp_c, self.temp_c, self._power_w() / self.v_in_v),
                     encode_status_5(self.controller_id, self._tach_i32(), self.v_in_v)]
         if self.fault == "silent":
