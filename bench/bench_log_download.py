@@ -41,12 +41,6 @@ os.environ.setdefault("MAVLINK20", "1")
 DATA_LEN, QGC_BINS = 90, 512
 
 
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 # --- the ground station (its own process) ---------------------------------------------------
 class Station:
     def __init__(self, port: int) -> None:
@@ -168,6 +162,7 @@ def make_old_log(path: Path, ticks: int) -> int:
 def run(style: str, ticks: int) -> dict:
     from companion.params import Params
     from sitl.companion_sim import build_companion
+    from sitl.mission_job import free_udp_port
     with tempfile.TemporaryDirectory() as d:
         old = Path(d) / "companion-20260101T000000Z.mcap"
         make_old_log(old, ticks)
