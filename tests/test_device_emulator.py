@@ -189,3 +189,45 @@ def test_the_world_is_given_what_the_motor_controllers_hold(tmp_path, monkeypatc
     assert emu.world.cmd == (0.5, -0.5, 0.9 * emu.world.initial_fan_rpm)
     assert emu.world.truth().t_s == pytest.approx(emu.step_s)
     emu.close()
+
+
+def test_an_axis_leaving_closed_loop_velocity_control_is_a_warning_in_the_log(tmp_path, monkeypatch):
+    """An ODrive axis out of closed-loop velocity control applies no torque: its track is free
+    (a robot could roll down), which the plant does not model, so its sprocket is held at 0.
+    The plant's side is unchanged; the truth log says so, once per change."""
+    import sitl.devices.emulator as em
+    from companion.drivers import odrive_frames as F
+    from companion.mcap_recover import read_log
+    for drv in ("nlink", "witmotion", "bmp3xx", "vesc_can"):
+        monkeypatch.setitem(em.EMULATORS, drv, _absent)
+    robot = robot_in(tmp_path)
+    p, start, _, belief = load_world(robot, None, [], 3)
+    log = tmp_path / "truth.mcap"
+    emu = DeviceEmulator(robot, p, start, belief=belief, log_path=log, allow_missing=True, say=lambda s: None)
+    tr = emu.by_role["tracks"]
+    try:
+        emu.step(0.0)
+        assert emu.world.cmd[:2] == (0.0, 0.0)  # both axes IDLE at power-up: no event
+        for axis in (tr.left, tr.right):
+            axis.axis_state, axis.control_mode, axis.input_vel_tps = (F.AXIS_STATE_CLOSED_LOOP_CONTROL,
+                                                                      F.CONTROL_MODE_VELOCITY, 1.0)
+        for k in range(1, 4):
+            emu.step(k * emu.step_s)
+        assert emu.world.cmd[0] == pytest.approx(tr.left.omega_cmd_rps) and emu.world.cmd[0] != 0.0
+        tr.left.inject_fault(F.WATCHDOG_ERROR[tr.left.firmware])
+        for k in range(4, 8):
+            emu.step(k * emu.step_s)
+        assert tr.left.omega_cmd_rps is None and emu.world.cmd[0] == 0.0  # as before: held at 0
+        assert emu.world.cmd[1] == pytest.approx(tr.right.omega_cmd_rps)
+    finally:
+        emu.close("test end")
+    events = [(round(e.t_s, 6), e.level, e.message) for e in read_log(log).events]
+    assert [m for _, _, m in events] == [
+        f"tracks: left axis (node {tr.left.node_id}) in closed-loop velocity control",
+        f"tracks: right axis (node {tr.right.node_id}) in closed-loop velocity control",
+        f"tracks: left axis (node {tr.left.node_id}) left closed-loop velocity control (axis state 1, error "
+        f"{F.WATCHDOG_ERROR[tr.left.firmware]:#x}, control mode 2): its track would be free, a robot could "
+        "roll down; the plant holds its sprocket at 0 rad/s",
+        "run end: test end"]
+    assert [lv for _, lv, _ in events[:3]] == ["info", "info", "warning"]
+    assert events[2][0] == pytest.approx(4 * emu.step_s)

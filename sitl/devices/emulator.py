@@ -17,8 +17,9 @@ arrived to its device's emulator, which writes the bytes or registers the real d
     fan (vesc_can)      a VESC (sitl/devices/vesc_emu.py)
 and the CAN nodes share one SLCAN adapter on a pty per [buses] table (sitl/devices/can_emu.py).
 The plant's sprocket set-points are the ODrive axes' velocity set-points (0 while an axis is
-not in closed-loop velocity control: a robot's track then stops, which is the fault's effect
-the plant can show), the fan's the VESC's (0 once its command timeout released it).
+not in closed-loop velocity control: a robot's track is then free, which the plant cannot
+show, so it stops it; the log gets a warning event each time an axis leaves closed-loop
+velocity control), the fan's the VESC's (0 once its command timeout released it).
 
 Time: simulated time is wall time since the start (the plant steps exactly what passed, in
 whole plant steps); the truth goes to the MCAP log (--log, as ``sitl serve``'s: /truth,
@@ -115,13 +116,31 @@ class _Tracks(_Emu):
         from sitl.devices.odrive_emu import feed, track_axes
         self.left, self.right = track_axes(d.options["left_node"], d.options["right_node"], **d.calibration)
         self._feed = feed
+        self._ctx = ctx
+        self._driving = [False, False]  # in closed-loop velocity control (at power-up: IDLE)
         ctx.attach(d.bus, [self.left, self.right])
 
     def take(self, rec: EncoderMeasurement) -> None:
         self._feed(self.left, self.right, rec)
 
     def tracks(self, t_s: float) -> tuple[float, float]:
-        return tuple(0.0 if w is None else w for w in (self.left.omega_cmd_rps, self.right.omega_cmd_rps))
+        """The axes' sprocket set-points; an axis not in closed-loop velocity control (None:
+        no torque, its track free) is given as 0 and each change is an event in the log."""
+        w = (self.left.omega_cmd_rps, self.right.omega_cmd_rps)
+        for k, (side, axis) in enumerate((("left", self.left), ("right", self.right))):
+            if (w[k] is not None) != self._driving[k]:
+                self._driving[k] = w[k] is not None
+                self._ctx.event(t_s, *_axis_change(side, axis, self._driving[k]))
+        return tuple(0.0 if v is None else v for v in w)
+
+
+def _axis_change(side: str, axis, driving: bool) -> tuple[str, str]:
+    """(text, level) of the event: an axis entered or left closed-loop velocity control."""
+    if driving:
+        return f"tracks: {side} axis (node {axis.node_id}) in closed-loop velocity control", "info"
+    return (f"tracks: {side} axis (node {axis.node_id}) left closed-loop velocity control (axis state "
+            f"{axis.axis_state}, error {axis.axis_error:#x}, control mode {axis.control_mode}): its track "
+            "would be free, a robot could roll down; the plant holds its sprocket at 0 rad/s", "warning")
 
 
 class _Fan(_Emu):
@@ -214,6 +233,11 @@ class DeviceEmulator:
         if kind != "slcan":
             raise ValueError(f"buses.{bus}: the emulator plays an SLCAN adapter (slcan:/path), not {kind!r}")
         return SlcanAdapter(PtyPort(link=rest.rpartition("@")[0] or rest), nodes)
+
+    def event(self, t_s: float, text: str, level: str = "info") -> None:
+        """An event in the truth log (if there is one)."""
+        if self.log is not None:
+            self.log.event(t_s, text, level)
 
     def ports(self) -> dict[str, str]:
         """Where each emulated device is (for the robot file's reader)."""
