@@ -117,3 +117,117 @@ def test_the_estimator_on_the_emulated_tag_and_imu_follows_the_truth(tmp_path, m
 
 def _absent(d, ctx):
     raise ImportError("not in this test")
+
+
+def test_the_emulators_log_reads_back_on_its_own_clock(tmp_path, monkeypatch):
+    """The truth log's clock survives the origin the run adds: the events and the series read
+    back at the run's times (sim time from 0), not at the epoch's (a clock record holding only
+    the origin once read back with epoch 0: events at 1.77e9 s)."""
+    import sitl.devices.emulator as em
+    from companion.mcap_recover import read_log
+    from companion.mcaplog import SIM_EPOCH_NS
+    for drv in list(em.EMULATORS):
+        monkeypatch.setitem(em.EMULATORS, drv, _absent)
+    robot = robot_in(tmp_path)
+    p, start, _, belief = load_world(robot, None, [], 3)
+    log = tmp_path / "truth.mcap"
+    emu = DeviceEmulator(robot, p, start, belief=belief, log_path=log, allow_missing=True, say=lambda s: None)
+    reason = emu.run(0.3)
+    t_end = emu.world.truth().t_s
+    emu.close(reason)
+    lg = read_log(log)
+    assert lg.epoch_ns == SIM_EPOCH_NS
+    clock = lg.metadata["clock"]
+    assert int(clock["epoch_ns"]) == SIM_EPOCH_NS and clock["time_base"] == "sim"
+    assert float(clock["monotonic_origin_s"]) > 0
+    times = [e.t_s for e in lg.events]
+    assert len(times) == 2 and times[0] == pytest.approx(0.0, abs=1e-6)
+    assert times[-1] == pytest.approx(t_end, abs=1e-6) and 0.29 <= t_end <= 0.31
+    t = lg.series["/truth"]["t_s"]
+    assert t[0] == pytest.approx(0.0, abs=1e-9) and t[-1] <= t_end
+
+
+@pytest.mark.parametrize("step_ms", [2.5, 0.5, 0.0, -5.0])
+def test_a_step_not_a_whole_number_of_plant_periods_is_refused(tmp_path, step_ms):
+    """The plant steps whole periods (1 ms at plant_rate_hz 1000): a 2.5 ms step ran it at
+    0.8x real time, silently. Refused before any port is made; the command line exits 2."""
+    from sitl.devices.emulator import main
+    robot = robot_in(tmp_path)
+    p, start, _, belief = load_world(robot, None, [], 3)
+    assert p.plant_rate_hz == 1000.0
+    with pytest.raises(ValueError, match=r"whole periods of 1 ms .* one of 1, 2, 3, \.\.\. ms"):
+        DeviceEmulator(robot, p, start, belief=belief, step_s=step_ms / 1000.0)
+    assert not (tmp_path / "uwb").exists()
+    assert main(["--robot", str(robot.path), "--step-ms", str(step_ms)]) == 2
+    assert not (tmp_path / "uwb").exists()
+
+
+def test_a_step_of_whole_plant_periods_is_taken(tmp_path, monkeypatch):
+    import sitl.devices.emulator as em
+    for drv in list(em.EMULATORS):
+        monkeypatch.setitem(em.EMULATORS, drv, _absent)
+    robot = robot_in(tmp_path)
+    p, start, _, belief = load_world(robot, None, [], 3)
+    for step_ms in (1.0, 2.0, 5.0, 10.0):
+        emu = DeviceEmulator(robot, p, start, belief=belief, step_s=step_ms / 1000.0, allow_missing=True)
+        assert emu.step_s == step_ms / 1000.0
+        emu.close()
+
+
+def test_the_world_is_given_what_the_motor_controllers_hold(tmp_path, monkeypatch):
+    """Each step commands the world (SimWorld.command, then step and observe): world.cmd is
+    the set-points the plant ran on, not the start's."""
+    import sitl.devices.emulator as em
+    for drv in list(em.EMULATORS):
+        monkeypatch.setitem(em.EMULATORS, drv, _absent)
+    robot = robot_in(tmp_path)
+    p, start, _, belief = load_world(robot, None, [], 3)
+    emu = DeviceEmulator(robot, p, start, belief=belief, allow_missing=True)
+    assert emu.world.cmd == (0.0, 0.0, emu.world.initial_fan_rpm)
+    monkeypatch.setattr(emu, "actuators", lambda t_s: (0.5, -0.5, 0.9 * emu.world.initial_fan_rpm))
+    emu.step(0.0)
+    assert emu.world.cmd == (0.5, -0.5, 0.9 * emu.world.initial_fan_rpm)
+    assert emu.world.truth().t_s == pytest.approx(emu.step_s)
+    emu.close()
+
+
+def test_an_axis_leaving_closed_loop_velocity_control_is_a_warning_in_the_log(tmp_path, monkeypatch):
+    """An ODrive axis out of closed-loop velocity control applies no torque: its track is free
+    (a robot could roll down), which the plant does not model, so its sprocket is held at 0.
+    The plant's side is unchanged; the truth log says so, once per change."""
+    import sitl.devices.emulator as em
+    from companion.drivers import odrive_frames as F
+    from companion.mcap_recover import read_log
+    for drv in ("nlink", "witmotion", "bmp3xx", "vesc_can"):
+        monkeypatch.setitem(em.EMULATORS, drv, _absent)
+    robot = robot_in(tmp_path)
+    p, start, _, belief = load_world(robot, None, [], 3)
+    log = tmp_path / "truth.mcap"
+    emu = DeviceEmulator(robot, p, start, belief=belief, log_path=log, allow_missing=True, say=lambda s: None)
+    tr = emu.by_role["tracks"]
+    try:
+        emu.step(0.0)
+        assert emu.world.cmd[:2] == (0.0, 0.0)  # both axes IDLE at power-up: no event
+        for axis in (tr.left, tr.right):
+            axis.axis_state, axis.control_mode, axis.input_vel_tps = (F.AXIS_STATE_CLOSED_LOOP_CONTROL,
+                                                                      F.CONTROL_MODE_VELOCITY, 1.0)
+        for k in range(1, 4):
+            emu.step(k * emu.step_s)
+        assert emu.world.cmd[0] == pytest.approx(tr.left.omega_cmd_rps) and emu.world.cmd[0] != 0.0
+        tr.left.inject_fault(F.WATCHDOG_ERROR[tr.left.firmware])
+        for k in range(4, 8):
+            emu.step(k * emu.step_s)
+        assert tr.left.omega_cmd_rps is None and emu.world.cmd[0] == 0.0  # as before: held at 0
+        assert emu.world.cmd[1] == pytest.approx(tr.right.omega_cmd_rps)
+    finally:
+        emu.close("test end")
+    events = [(round(e.t_s, 6), e.level, e.message) for e in read_log(log).events]
+    assert [m for _, _, m in events] == [
+        f"tracks: left axis (node {tr.left.node_id}) in closed-loop velocity control",
+        f"tracks: right axis (node {tr.right.node_id}) in closed-loop velocity control",
+        f"tracks: left axis (node {tr.left.node_id}) left closed-loop velocity control (axis state 1, error "
+        f"{F.WATCHDOG_ERROR[tr.left.firmware]:#x}, control mode 2): its track would be free, a robot could "
+        "roll down; the plant holds its sprocket at 0 rad/s",
+        "run end: test end"]
+    assert [lv for _, lv, _ in events[:3]] == ["info", "info", "warning"]
+    assert events[2][0] == pytest.approx(4 * emu.step_s)

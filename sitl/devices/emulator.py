@@ -17,14 +17,16 @@ arrived to its device's emulator, which writes the bytes or registers the real d
     fan (vesc_can)      a VESC (sitl/devices/vesc_emu.py)
 and the CAN nodes share one SLCAN adapter on a pty per [buses] table (sitl/devices/can_emu.py).
 The plant's sprocket set-points are the ODrive axes' velocity set-points (0 while an axis is
-not in closed-loop velocity control: a robot's track then stops, which is the fault's effect
-the plant can show), the fan's the VESC's (0 once its command timeout released it).
+not in closed-loop velocity control: a robot's track is then free, which the plant cannot
+show, so it stops it; the log gets a warning event each time an axis leaves closed-loop
+velocity control), the fan's the VESC's (0 once its command timeout released it).
 
 Time: simulated time is wall time since the start (the plant steps exactly what passed, in
 whole plant steps); the truth goes to the MCAP log (--log, as ``sitl serve``'s: /truth,
 /commands, events) with ``monotonic_origin_s`` in its metadata, the host's monotonic clock at
-sim time 0, so the companion's log (which records its own origin) lines up with it. At the end
-the log gets the run's pressure metrics (sitl/metrics.py) and the reasons it ended.
+sim time 0, so the companion's log (which records its own origin) lines up with it. A plant
+event that ends the run is an error event; at the end a run-end event says why the run ended
+and how many steps were taken late, if any were.
 """
 
 from __future__ import annotations
@@ -47,7 +49,10 @@ from sitl.world import TRUTH_FIELDS, SimWorld
 CMD_FIELDS = ("omega1_cmd_rps", "omega2_cmd_rps", "fan_cmd_rpm")
 ENDING = ("detached", "tipped", "slid")  # plant events after which the run has no meaning
 STEP_S = 0.005  # 200 Hz: a set-point sent every 10 ms reaches the plant within half a period
-MAX_CATCH_UP_STEPS = 20  # behind by more than this, the plant steps the time at once (counted)
+#: a step that starts more than this many steps behind the wall clock is counted late
+#: (behind_steps, in the run-end event); late or not, the loop does not sleep until it has
+#: caught up, one step_s of plant time per step
+MAX_CATCH_UP_STEPS = 20
 ROLE_OF = {UwbMeasurement: "uwb", ImuMeasurement: "imu", PressureMeasurement: "gauge", EncoderMeasurement: "encoders"}
 
 
@@ -82,10 +87,7 @@ class _Imu(_Emu):
         from sitl.devices.witmotion_emu import WitMotionEmulator
         self.port = PtyPort(link=d.port)
         self.emu = WitMotionEmulator(self.port, wall_inclination_deg=ctx.p.gamma_deg, **d.calibration)
-        self.take = self.emu.emit
-
-    def service(self, t_s: float) -> None:
-        self.emu.poll()  # the driver's configuration writes
+        self.take = self.emu.emit  # which reads the driver's configuration writes first
 
     def close(self) -> None:
         self.port.close()
@@ -114,13 +116,31 @@ class _Tracks(_Emu):
         from sitl.devices.odrive_emu import feed, track_axes
         self.left, self.right = track_axes(d.options["left_node"], d.options["right_node"], **d.calibration)
         self._feed = feed
+        self._ctx = ctx
+        self._driving = [False, False]  # in closed-loop velocity control (at power-up: IDLE)
         ctx.attach(d.bus, [self.left, self.right])
 
     def take(self, rec: EncoderMeasurement) -> None:
         self._feed(self.left, self.right, rec)
 
     def tracks(self, t_s: float) -> tuple[float, float]:
-        return tuple(0.0 if w is None else w for w in (self.left.omega_cmd_rps, self.right.omega_cmd_rps))
+        """The axes' sprocket set-points; an axis not in closed-loop velocity control (None:
+        no torque, its track free) is given as 0 and each change is an event in the log."""
+        w = (self.left.omega_cmd_rps, self.right.omega_cmd_rps)
+        for k, (side, axis) in enumerate((("left", self.left), ("right", self.right))):
+            if (w[k] is not None) != self._driving[k]:
+                self._driving[k] = w[k] is not None
+                self._ctx.event(t_s, *_axis_change(side, axis, self._driving[k]))
+        return tuple(0.0 if v is None else v for v in w)
+
+
+def _axis_change(side: str, axis, driving: bool) -> tuple[str, str]:
+    """(text, level) of the event: an axis entered or left closed-loop velocity control."""
+    if driving:
+        return f"tracks: {side} axis (node {axis.node_id}) in closed-loop velocity control", "info"
+    return (f"tracks: {side} axis (node {axis.node_id}) left closed-loop velocity control (axis state "
+            f"{axis.axis_state}, error {axis.axis_error:#x}, control mode {axis.control_mode}): its track "
+            "would be free, a robot could roll down; the plant holds its sprocket at 0 rad/s", "warning")
 
 
 class _Fan(_Emu):
@@ -147,6 +167,18 @@ EMULATORS: dict[str, type] = {"nlink": _Uwb, "witmotion": _Imu, "bmp3xx": _Gauge
                               "vesc_can": _Fan}
 
 
+def _whole_plant_steps(step_s: float, plant_rate_hz: float) -> float:
+    """``step_s`` if it is a whole number of plant periods, else ValueError: the plant steps
+    whole periods, so any other step runs it slower or faster than real time."""
+    n = round(step_s * plant_rate_hz)
+    if n < 1 or abs(step_s * plant_rate_hz - n) > 1e-6:
+        ms = 1000.0 / plant_rate_hz
+        raise ValueError(f"step {step_s * 1000.0:g} ms: the plant steps whole periods of {ms:g} ms "
+                         f"(plant_rate_hz {plant_rate_hz:g}), so the step is one of {ms:g}, {2 * ms:g}, "
+                         f"{3 * ms:g}, ... ms")
+    return step_s
+
+
 class DeviceEmulator:
     """The plant in real time behind the robot file's devices (module docstring)."""
 
@@ -156,16 +188,13 @@ class DeviceEmulator:
                  say: Callable[[str], None] = lambda s: print(f"sitl devices: {s}", file=sys.stderr, flush=True),
                  clock: Callable[[], float] = time.monotonic) -> None:
         self.robot, self.p, self.say, self.clock, self.name = robot, p, say, clock, name
-        self.step_s = step_s
-        self.n_sub = max(1, int(round(step_s * p.plant_rate_hz)))
+        self.step_s = _whole_plant_steps(step_s, p.plant_rate_hz)
         self.world = SimWorld(p, Pose(*start), wire=False, belief=belief if belief is not None else robot.params)
-        self.cmd = self.world.cmd  # (omega1, omega2, fan): what the plant is given
         self.devices: dict[str, _Emu] = {}
         self.missing: list[str] = []
         self._nodes: dict[str, list] = {}
         self.adapters: dict[str, Any] = {}
         self.behind_steps = 0  # plant steps taken late, to catch up with the wall clock
-        self.stats_ = {"records": 0, "dropped_bytes": 0}
         try:
             for dname, d in robot.devices.items():
                 try:
@@ -205,6 +234,11 @@ class DeviceEmulator:
             raise ValueError(f"buses.{bus}: the emulator plays an SLCAN adapter (slcan:/path), not {kind!r}")
         return SlcanAdapter(PtyPort(link=rest.rpartition("@")[0] or rest), nodes)
 
+    def event(self, t_s: float, text: str, level: str = "info") -> None:
+        """An event in the truth log (if there is one)."""
+        if self.log is not None:
+            self.log.event(t_s, text, level)
+
     def ports(self) -> dict[str, str]:
         """Where each emulated device is (for the robot file's reader)."""
         out = {n: self.robot.devices[n].port for n in self.devices if self.robot.devices[n].port}
@@ -240,17 +274,16 @@ class DeviceEmulator:
             a.service(t_s)
         for dev in self.devices.values():
             dev.service(t_s)
-        self.cmd = self.actuators(t_s)
-        self.world.plant.step(*self.cmd, self.n_sub)
+        self.world.command(*self.actuators(t_s))
+        self.world.step(self.step_s)
         tr = self.world.truth()
         fan = self.by_role.get("fan")
         if fan is not None:
             fan.measured(tr.fan_rpm)
-        for rec in self.world.sensors.poll(tr):
+        for rec in self.world.observe(tr):
             dev = self.by_role.get(ROLE_OF.get(type(rec)))
             if dev is not None:
                 dev.take(rec)
-                self.stats_["records"] += 1
         for a in self.adapters.values():
             a.service(tr.t_s)  # the nodes' answers at the new time
         return [n for n, _ in self.world.new_events() if n in ENDING]
@@ -260,7 +293,10 @@ class DeviceEmulator:
         clock = self.clock
         t0 = clock()
         if self.log is not None:
-            self.log.metadata("clock", {"monotonic_origin_s": repr(t0)})
+            # the whole clock again, the origin added: a reader keeps one record of a name
+            # (companion/mcap_recover.py, the last), and each says what McapLog's first did
+            self.log.metadata("clock", {"epoch_ns": self.log.epoch_ns, "time_base": "sim",
+                                        "monotonic_origin_s": repr(t0)})
             self.log.event(0.0, f"sitl devices start: {self.robot.name}" +
                            (f" (without {', '.join(self.missing)})" if self.missing else ""))
         log_every = max(1, int(round(1.0 / (self.p.log_rate_hz * self.step_s))))
@@ -275,10 +311,10 @@ class DeviceEmulator:
                 time.sleep(lag)
             elif -lag > MAX_CATCH_UP_STEPS * self.step_s:
                 self.behind_steps += 1
-            tr = self.world.truth()
             if self.log is not None and k % log_every == 0:
+                tr = self.world.truth()
                 self.log.write("/truth", tr.t_s, [getattr(tr, f) for f in TRUTH_FIELDS])
-                self.log.write("/commands", tr.t_s, self.cmd)
+                self.log.write("/commands", tr.t_s, self.world.cmd)
                 self.log.write_pose(tr.t_s, tr.x_m, tr.y_m, tr.psi_rad)
             ended = self.step(t)
             k += 1
@@ -328,7 +364,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, help="end after this much time (s)")
     ap.add_argument("--log", help="MCAP log of the truth and the set-points")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE")
-    ap.add_argument("--step-ms", type=float, default=STEP_S * 1000.0, help="the loop's step (ms)")
+    ap.add_argument("--step-ms", type=float, default=STEP_S * 1000.0, help="the loop's step (ms): a whole number of plant periods (1000 / plant_rate_hz ms)")
     ap.add_argument("--allow-missing", action="store_true",
                     help="run without the devices whose emulator is not in this tree (their set-points held)")
     a = ap.parse_args(argv)
