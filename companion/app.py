@@ -76,7 +76,7 @@ class Companion(GuidedDriving):
         if self.log is not None:  # a full disk stops the log, not the robot: say so
             self.log.on_stop = lambda text: self._say(2, text)
         self.failsafes = build_failsafes(self, self._failsafe_event)
-        getattr(hw, "report_devices_to", lambda *_: None)(self._log, self._say)  # a robot's (device_health.py)
+        getattr(hw, "report_devices_to", lambda *_: None)(self._say)  # a robot's (device_health.py)
         self.defer_preparation = False  # the real-time loop builds tables in its idle time (scheduler)
         self.tick_wall: list[float] = []  # wall time of each loop iteration start (bench)
         self._stop = False

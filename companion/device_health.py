@@ -174,12 +174,10 @@ class DeviceHealth:
 _SEVERITY = {"error": 3, "warning": 4, "info": 6}  # MAV_SEVERITY of a log severity
 
 
-def report_events(events: list[tuple[str, str]], log: Callable[[str, str], None],
-                  say: Callable[[int, str], None]) -> None:
+def report_events(events: list[tuple[str, str]], say: Callable[[int, str], None]) -> None:
     """The devices' changes of state to the companion's ground stations and its log, each
     once and whole: ``say`` (Companion._say, the vehicle's statustext) logs the text and sends
-    it in 50-byte STATUSTEXT chunks (MAVLink 2), so ``log`` (RobotHardware.report_devices_to
-    passes the companion's) is not called. ``events`` emptied."""
+    it in 50-byte STATUSTEXT chunks (MAVLink 2). ``events`` emptied."""
     for severity, text in events:
         say(_SEVERITY.get(severity, 6), text)
     events.clear()

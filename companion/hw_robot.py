@@ -115,7 +115,7 @@ class RobotHardware:
         self.device_faults: tuple[str, ...] = ()
         self.unhealthy_sensors = 0
         self.device_events: list[tuple[str, str]] = []  # not yet reported (report_devices_to)
-        self._report: tuple | None = None
+        self._report: Callable[[int, str], None] | None = None  # Companion._say, once given
 
     # --- Hardware ---------------------------------------------------------------------------
     def now(self) -> float:
@@ -215,13 +215,13 @@ class RobotHardware:
             self.device_events += h.events
             h.events.clear()
             if self._report is not None:
-                report_events(self.device_events, *self._report)
+                report_events(self.device_events, self._report)
 
-    def report_devices_to(self, log: Callable[[str, str], None], say: Callable[[int, str], None]) -> None:
+    def report_devices_to(self, say: Callable[[int, str], None]) -> None:
         """The devices' changes of state, from now on (and those kept so far), to the companion's
-        log and its ground stations (companion/app.py calls it)."""
-        self._report = (log, say)
-        report_events(self.device_events, log, say)
+        ground stations and its log (``say``: Companion._say; companion/app.py calls it)."""
+        self._report = say
+        report_events(self.device_events, say)
 
     # --- errors -----------------------------------------------------------------------------
     @property

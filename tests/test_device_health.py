@@ -129,9 +129,9 @@ def test_device_events_go_to_the_ground_station_once_and_whole():
     itself: nothing is logged beside it nor cut here."""
     from companion.device_health import report_events
     long = "devices ready after 0.30 s: uwb 0.10 s, imu 0.20 s, gauge 0.30 s, tracks 0.30 s"
-    events, logged, said = [("info", long), ("error", "device imu: silent"), ("warning", "w")], [], []
-    report_events(events, lambda sev, text: logged.append(text), lambda sev, text: said.append((sev, text)))
-    assert said == [(6, long), (3, "device imu: silent"), (4, "w")] and logged == [] and events == []
+    events, said = [("info", long), ("error", "device imu: silent"), ("warning", "w")], []
+    report_events(events, lambda sev, text: said.append((sev, text)))
+    assert said == [(6, long), (3, "device imu: silent"), (4, "w")] and events == []
 
 
 def test_a_serial_device_unplugged_is_reopened_when_it_comes_back(tmp_path, manual_clock):
