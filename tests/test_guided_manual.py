@@ -10,13 +10,15 @@ from __future__ import annotations
 import math
 
 import pytest
+from pymavlink.dialects.v20 import common as ml
 
 from companion import manual as mn
 from companion.mavlink import modes
-from companion.mavlink.guidance import latlon_target, local_target
+from companion.mavlink.guidance import CHANGE_MODE, latlon_target, local_target
+from companion.mavlink.mission_protocol import STATE_ACTIVE
 from companion.params import Params
 from mission.fence import circle_item
-from mission.items import WallMap
+from mission.items import WallMap, home_item, waypoint_wall
 from mission.reference import Pose
 
 
@@ -131,6 +133,47 @@ def test_goto_refusals(robot):
     assert app.plan is None and app.mode is modes.GUIDED
     app.arm(False, False)
     assert app.goto(1.2, 1.2) == "go-to refused: not armed"
+
+
+class _Reposition:
+    """A COMMAND_INT DO_REPOSITION as pymavlink hands it to Guidance.reposition."""
+
+    def __init__(self, app, x, y):
+        lat, lon = WallMap.from_params(app.params).wall_to_latlon(x, y)
+        self.frame, self.x, self.y = ml.MAV_FRAME_GLOBAL_INT, round(lat * 1e7), round(lon * 1e7)
+
+    def get_type(self):
+        return "COMMAND_INT"
+
+
+def _reposition(app, x, y, speed=-1.0):
+    m = _Reposition(app, x, y)
+    return app.vehicle.guidance.reposition(m, [speed, float(CHANGE_MODE), 0.0, math.nan, m.x, m.y, 0.0])
+
+
+@pytest.mark.parametrize("mode", ["HOLD", "AUTO"])
+def test_a_refused_reposition_leaves_the_mode(robot, mode):
+    """A DO_REPOSITION with CHANGE_MODE that its go-to refuses (off the wall, too fast, across
+    an exclusion zone) switches nothing: from AUTO the mission drives on."""
+    app = robot
+    p = app.params
+    if mode == "AUTO":
+        app.vehicle.mission._store([home_item(p), waypoint_wall(1, 1.0, 2.5, p)])
+        assert app.set_mode(modes.AUTO) is None and app.plan is not None
+    before, plan = app.mode, app.plan
+    assert "beyond the fence" in _reposition(app, 20.0, 1.5)  # off the wall
+    assert "speed 5 m/s outside" in _reposition(app, 1.5, 1.2, speed=5.0)
+    app.vehicle.fence.store([circle_item(0, 1.5, 1.5, 0.3, app.params)])
+    assert "leaves the fence" in _reposition(app, 2.0, 2.0)
+    assert app.mode is before and app.plan is plan and app.guided_target is None
+    if mode == "AUTO":
+        assert app.mission_state() == STATE_ACTIVE
+    assert _reposition(app, 1.2, 1.3) is None  # accepted: GUIDED, driving there
+    assert app.mode is modes.GUIDED and app.guided_target == pytest.approx((1.2, 1.3), abs=0.01)
+    assert app.plan is not None and app.plan is not plan
+    app.arm(False, False)
+    app.set_mode(modes.HOLD)
+    assert _reposition(app, 1.2, 1.3) == "go-to refused: not armed" and app.mode is modes.HOLD
 
 
 def test_goto_arrives_and_stays_guided(robot):

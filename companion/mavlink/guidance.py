@@ -5,7 +5,8 @@ Go-to (the vehicle's side: companion/guided.py):
   GLOBAL_INT; MAVProxy ``guided LAT LON ALT``: GLOBAL_RELATIVE_ALT; x, y = lat, lon x 1e7) or
   COMMAND_LONG (param5, param6 = lat, lon in degrees: float32, about 0.5 m here). param1
   ground speed (< 0 or NaN: default), param2 MAV_DO_REPOSITION_FLAGS_CHANGE_MODE (1) switches
-  to GUIDED (without it, outside GUIDED: DENIED, as ArduPilot Rover), param3/param4 (loiter
+  to GUIDED once the go-to is accepted (a refused one leaves the mode as it was; without the
+  flag, outside GUIDED: DENIED, as ArduPilot Rover), param3/param4 (loiter
   radius, yaw) and the altitude are not used by a wall robot. lat = lon = 0: DENIED (Rover's).
   One COMMAND_ACK: ACCEPTED, or DENIED with the reason in a STATUSTEXT.
 - SET_POSITION_TARGET_GLOBAL_INT (frames 0, 3, 5, 6, 10, 11: lat_int, lon_int) and
@@ -102,15 +103,21 @@ class Guidance:
         if isinstance(target, str):
             return f"go-to refused: {target}"
         flags = p[1] if p[1] is not None and math.isfinite(p[1]) else 0.0
-        if core.mode is not modes.GUIDED:
-            if not int(flags) & CHANGE_MODE:
-                return f"go-to refused: in {core.mode.name}, not GUIDED (param2 flag 1 changes mode)"
-            why = core.set_mode(modes.GUIDED)
-            if why:
-                return why
         speed = p[0] if p[0] is not None and math.isfinite(p[0]) else None
+        if core.mode is modes.GUIDED:
+            self.counts["goto"] += 1
+            return core.goto(*target, speed)
+        if not int(flags) & CHANGE_MODE:
+            return f"go-to refused: in {core.mode.name}, not GUIDED (param2 flag 1 changes mode)"
         self.counts["goto"] += 1
-        return core.goto(*target, speed)
+        plan = core.plan_goto(*target, speed)  # first: a refused go-to leaves the mode as it was
+        if isinstance(plan, str):
+            return plan
+        why = core.set_mode(modes.GUIDED)
+        if why:
+            return why
+        core.drive_goto(plan, *target)
+        return None
 
     # --- the messages --------------------------------------------------------------------------
     def handle(self, m, now: float) -> None:
