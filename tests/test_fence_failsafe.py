@@ -4,6 +4,8 @@ refuses a path that leaves the fence; the declared action and margin are what ac
 
 from __future__ import annotations
 
+from pymavlink.dialects.v20 import common as ml
+
 from companion.mavlink import modes
 from mission.fence import polygon_items
 from mission.items import home_item, waypoint_wall
@@ -93,4 +95,36 @@ def test_disarmed_outside_is_not_a_failsafe_but_arming_is_refused():
     why = app.arm(True, False)
     assert why and "outside the geofence" in why and not app.armed  # ArduPilot's pre-arm check
     assert app.arm(True, True) is None and app.armed  # force-arm overrides it (to drive back in)
+    app.close()
+
+
+def _clear_all(app, mission_type):
+    """MISSION_CLEAR_ALL from a ground station: the MISSION_ACK's type."""
+    sent = []
+    app.vehicle.mission.send = sent.append
+    m = ml.MAVLink(None, srcSystem=255, srcComponent=190).mission_clear_all_encode(1, 1, mission_type)
+    m.pack(ml.MAVLink(None, srcSystem=255, srcComponent=190))
+    app.vehicle.mission.handle(m)
+    (ack,) = [a for a in sent if a.get_type() == "MISSION_ACK"]
+    return ack.type
+
+
+def test_clear_all_refused_while_driving_clears_nothing():
+    """MISSION_CLEAR_ALL of type ALL while driving is DENIED (the mission's clear is refused)
+    and leaves the fence in force as well; a fence-only clear is taken in any mode."""
+    app = _app(mis_speed_mps=0.1)
+    p = app.params
+    box = polygon_items(0, [(0.5, 0.5), (3.0, 0.5), (3.0, 3.0), (0.5, 3.0)], p)
+    assert app.vehicle.fence.store(box) == ()
+    _drive_up(app)
+    _ticks(app, 0.5)
+    assert app.mode is modes.AUTO and app.plan is not None
+    assert _clear_all(app, ml.MAV_MISSION_TYPE_ALL) == ml.MAV_MISSION_DENIED
+    assert app.vehicle.fence.items == box and len(app.items) == 2 and app.mode is modes.AUTO
+    assert _clear_all(app, ml.MAV_MISSION_TYPE_FENCE) == ml.MAV_MISSION_ACCEPTED
+    assert app.vehicle.fence.items == [] and len(app.items) == 2
+    assert app.vehicle.fence.store(box) == ()
+    app.arm(False, False)
+    assert _clear_all(app, ml.MAV_MISSION_TYPE_ALL) == ml.MAV_MISSION_ACCEPTED
+    assert app.vehicle.fence.items == [] and app.items == []
     app.close()

@@ -107,13 +107,13 @@ class MissionProtocol:
         elif t in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             self._on_request(partner, int(m.seq), mt, legacy=(t == "MISSION_REQUEST"))
         elif t == "MISSION_CLEAR_ALL":
+            why = self.upload_refusal() if mt in (TYPE_MISSION, TYPE_ALL) else None
+            if why:  # refused before anything is cleared: DENIED leaves the fence too
+                self._refuse(partner, MISSION_DENIED, f"clear: {why}", mt)
+                return True
             if mt in (TYPE_FENCE, TYPE_ALL) and self.fence is not None:
-                self.fence.clear()  # back to the wall (even if the mission's clear is refused)
+                self.fence.clear()  # back to the wall
             if mt in (TYPE_MISSION, TYPE_ALL):
-                why = self.upload_refusal()
-                if why:
-                    self._refuse(partner, MISSION_DENIED, f"clear: {why}", mt)
-                    return True
                 self._store([])
             self._ack(partner, MISSION_ACCEPTED, mt)
         elif t == "MISSION_SET_CURRENT":
