@@ -43,6 +43,8 @@ FENCE_COMMANDS = {RETURN_POINT: "return point", POLY_IN: "inclusion polygon vert
                   POLY_OUT: "exclusion polygon vertex", CIRCLE_IN: "inclusion circle",
                   CIRCLE_OUT: "exclusion circle"}
 PATH_STEP_M = 0.02
+#: what a skip over path samples leaves to spare (m): well above rounding, far below a sample step
+SKIP_MARGIN_M = 1e-6
 #: the grid (points per side) the usable rectangle is searched on for some usable area
 AREA_GRID = 41
 
@@ -140,27 +142,27 @@ class Fence:
     def path_exit(self, traj: ReferenceTrajectory) -> tuple[float, float, float, str] | None:
         """Where the path first leaves the fence after being inside it: (t, x, y, what), or
         None. A path that starts outside (the robot already beyond the fence) may drive back
-        in, and must: one that never enters is refused at its end."""
+        in, and must: one that never enters is refused at its end.
+
+        The path is sampled every PATH_STEP_M at most (``_samples``); a sample whose
+        clearance is c decides every sample within |c| - SKIP_MARGIN_M of path after it
+        (clearance is 1-Lipschitz: a signed distance, or the least of several), so those
+        are not computed: the same samples decide, the same one is reported."""
         entered = False
         x = y = math.nan
         for pc in traj.pieces:
-            seg = pc.seg
-            if isinstance(seg, Line):
-                n = max(1, math.ceil(seg.length_m / PATH_STEP_M))
-            elif isinstance(seg, Arc):  # one turn is enough: later turns retrace it
-                n = max(1, math.ceil(min(abs(math.radians(seg.sweep_deg)), 2 * math.pi) * seg.radius_m / PATH_STEP_M))
-            else:
-                n = 1
-            dur = pc.duration if not isinstance(seg, Arc) else min(
-                pc.duration, 2 * math.pi * seg.radius_m / seg.speed_mps)
-            for k in range(n + 1):
+            n, dur, ds = _samples(pc)
+            k = 0
+            while k <= n:
                 tau = dur * k / n
                 x, y = pc.at(tau)[:2]
-                inside = self.clearance(x, y) >= -1e-9
-                if inside:
+                c = self.clearance(x, y)
+                if c >= -1e-9:
                     entered = True
                 elif entered:
                     return pc.t0 + tau, x, y, "the path leaves the fence"
+                skip = int((abs(c) - SKIP_MARGIN_M) / ds) if ds > 0.0 and abs(c) > SKIP_MARGIN_M else 0
+                k = k + 1 + skip if k == n or k + 1 + skip < n else n  # the piece's end is sampled
         return None if entered else (traj.t_end_s, x, y, "the path never comes into the fence, ending")
 
     def has_area(self) -> bool:
@@ -172,6 +174,20 @@ class Fence:
         cand.extend((lo_x + (hi_x - lo_x) * (i + 0.5) / n, lo_y + (hi_y - lo_y) * (j + 0.5) / n)
                     for i in range(n) for j in range(n))
         return any(self.clearance(x, y) > 0.0 for x, y in cand)
+
+
+def _samples(pc) -> tuple[int, float, float]:
+    """A piece's path samples: n + 1 of them over its first dur seconds, ds m of path apart
+    (one turn of an arc is enough: later turns retrace it)."""
+    seg = pc.seg
+    if isinstance(seg, Line):
+        n = max(1, math.ceil(seg.length_m / PATH_STEP_M))
+        return n, pc.duration, seg.length_m / n
+    if isinstance(seg, Arc):
+        length = min(abs(math.radians(seg.sweep_deg)), 2 * math.pi) * seg.radius_m
+        n = max(1, math.ceil(length / PATH_STEP_M))
+        return n, min(pc.duration, 2 * math.pi * seg.radius_m / seg.speed_mps), length / n
+    return 1, pc.duration, 0.0  # a pivot or a hold stays where it is
 
 
 # --- from the uploaded items ---------------------------------------------------------------
@@ -269,16 +285,20 @@ def check_plan(plan: MissionPlan, fence: Fence) -> None:
         raise MissionError(MISSION_INVALID, f"{what} at ({x:.2f}, {y:.2f}) m", item_of(plan, t))
 
 
-def check_mission(items: list[MissionItem], fence: Fence, p: Params, home_item: bool) -> None:
+def check_mission(items: list[MissionItem], fence: Fence, p: Params, home_item: bool,
+                  plan: MissionPlan | None = None) -> None:
     """Every position (with its circle's reach) inside the fence, and the path between them
-    (driven from the first position, as mission/items.py check_mission builds it)."""
+    (driven from the first position: ``plan``, what mission/items.py check_mission returned
+    for these items, or built here the same way)."""
     wall = WallMap.from_params(p)
     driven = [it for it in items[1 if home_item else 0:] if it.command in POSITIONAL]
     for it in driven:
         reach = abs(it.param3) if it.command in (NAV_LOITER_TURNS, NAV_LOITER_TIME) else 0.0
         fence.check_point(*wall.position(it), reach, it.seq, it.name())
     if driven:
-        check_plan(build_plan(items, Pose(*wall.position(driven[0]), 0.0), p, home_item=home_item), fence)
+        if plan is None:
+            plan = build_plan(items, Pose(*wall.position(driven[0]), 0.0), p, home_item=home_item)
+        check_plan(plan, fence)
 
 
 # --- convenience constructors (tests, clients' files) --------------------------------------

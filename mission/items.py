@@ -260,7 +260,8 @@ def is_home_item(it: MissionItem) -> bool:
     return it.seq == 0 and it.command == NAV_WAYPOINT and it.frame == FRAME_GLOBAL
 
 
-def check_mission(items: list[MissionItem], p: Params, home_item: bool) -> None:
+def check_mission(items: list[MissionItem], p: Params, home_item: bool) -> MissionPlan | None:
+    """Every item (check_item) and the duration: the plan driven from the first position, or None."""
     wall = WallMap.from_params(p)
     for k, it in enumerate(items):
         if it.seq != k:
@@ -269,8 +270,8 @@ def check_mission(items: list[MissionItem], p: Params, home_item: bool) -> None:
             continue
         check_item(it, wall, p)
     driven = [it for it in items[1 if home_item else 0:] if it.command in POSITIONAL]
-    if driven:  # how long it lasts (check_duration), driven from its first position
-        build_plan(items, Pose(*wall.position(driven[0]), 0.0), p, home_item=home_item)
+    # how long it lasts (build_plan's check_duration); the fence's path check takes the plan
+    return build_plan(items, Pose(*wall.position(driven[0]), 0.0), p, home_item=home_item) if driven else None
 
 
 @dataclass

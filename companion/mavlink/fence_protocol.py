@@ -114,8 +114,9 @@ class FenceStore:
         """The estimate beyond the effective fence by more than fs_fence_margin_m (NaN: no)."""
         return self.fence.clearance(x, y) < -self.params().fs_fence_margin_m
 
-    def check_mission(self, items: list[MissionItem], home_item: bool) -> None:
-        geo.check_mission(items, self.fence, self.params(), home_item)
+    def check_mission(self, items: list[MissionItem], home_item: bool, plan: MissionPlan | None = None) -> None:
+        """``plan``: mission/items.py check_mission's for these items (else built again)."""
+        geo.check_mission(items, self.fence, self.params(), home_item, plan)
 
     def check_plan(self, plan: MissionPlan) -> None:
         geo.check_plan(plan, self.fence)

@@ -43,7 +43,7 @@ class MissionFile:
         except OSError as e:  # a full or read-only disk: it stays in memory
             self.warn(f"{self.what} not saved to {self.path}: {e}")
 
-    def load(self, check: Callable[[list[MissionItem]], None]) -> list[MissionItem]:
+    def load(self, check: Callable[[list[MissionItem]], object]) -> list[MissionItem]:
         """The saved items, checked by ``check`` (raises to refuse), or [] with a warning."""
         if not self.path.exists():
             return []

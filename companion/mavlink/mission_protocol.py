@@ -195,9 +195,10 @@ class MissionProtocol:
             self._fence_done(partner, up)
             return
         try:
-            check_mission(up.items, self.params(), has_home(up.items, self.home_item()))
+            home = has_home(up.items, self.home_item())
+            plan = check_mission(up.items, self.params(), home)
             if self.fence is not None:
-                self.fence.check_mission(up.items, has_home(up.items, self.home_item()))
+                self.fence.check_mission(up.items, home, plan)
             why = self.upload_refusal()
             if why:
                 raise MissionError(MISSION_DENIED, why)
