@@ -33,7 +33,7 @@ import os
 import threading
 import time
 from collections import deque
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Callable
 
@@ -55,6 +55,14 @@ def unused(path: Path) -> Path:
         n += 1
         p = path.with_name(f"{path.stem}-{n}{path.suffix}")
     return p
+
+
+def start_worker(name: str) -> ThreadPoolExecutor:
+    """A one-thread pool, its thread started and idle before the caller goes on (joined at exit,
+    concurrent.futures: what it was given finishes): the worker that deletes logs off the loop."""
+    pool = ThreadPoolExecutor(1, thread_name_prefix=name)
+    pool.submit(int).result()
+    return pool
 
 
 def _ino(path: Path) -> tuple[int, int] | None:
@@ -110,10 +118,14 @@ class Rotation:
         return out
 
     def _start_worker(self) -> ThreadPoolExecutor:
-        if self._pool is None:  # its thread is joined at exit (concurrent.futures): files finish
-            self._pool = ThreadPoolExecutor(1, thread_name_prefix="log-rotate")
-            self._pool.submit(int).result()  # started and idle before the caller goes on
+        if self._pool is None:
+            self._pool = start_worker("log-rotate")
         return self._pool
+
+    def submit(self, fn: Callable, *args) -> Future:
+        """Run ``fn(*args)`` on the worker, after what it was handed before (a LOG_ERASE's
+        deletions: companion/mavlink/log_protocol.py; one thread, so never beside a prune)."""
+        return self._start_worker().submit(fn, *args)
 
     def hand_over(self, old, new) -> None:
         """The loop goes on in ``new``; the worker closes ``old`` and then prunes."""

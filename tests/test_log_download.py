@@ -195,6 +195,15 @@ def _vehicle(log_dir, params: Params, make_companion):
     return app, said
 
 
+def _erase_polled(app, timeout_s: float = 5.0) -> None:
+    """Poll the log service until the erase it was handed is over (its worker deletes)."""
+    logs, end = app.vehicle.logs, time.monotonic() + timeout_s
+    logs.poll()
+    while logs.busy and time.monotonic() < end:
+        time.sleep(0.001)
+        logs.poll()
+
+
 def test_erase_takes_a_signed_message_when_signing_is_on(log_dir, make_companion, param_file):
     app = make_companion(Params(), mcap=log_dir / NOW, param_file=param_file)
     key = passphrase_to_key("wall-climber")
@@ -206,7 +215,7 @@ def test_erase_takes_a_signed_message_when_signing_is_on(log_dir, make_companion
         app.vehicle.logs.poll()
     assert (log_dir / OLD).exists()  # dropped by the parser: never dispatched
     _deliver(app, signed.frame(signed.mav.log_erase_encode(1, 1)))
-    app.vehicle.logs.poll()
+    _erase_polled(app)
     assert not (log_dir / OLD).exists() and (log_dir / NOW).exists()
 
 
@@ -219,7 +228,7 @@ def test_erase_from_a_station_not_allowed_is_denied(log_dir, make_companion):
     assert said[-1] == "log erase denied: system 255 is not an allowed ground station (200..201)"
     ok = Packer(sysid=200)
     _deliver(app, ok.frame(ok.mav.log_erase_encode(1, 1)))
-    app.vehicle.logs.poll()
+    _erase_polled(app)
     assert not (log_dir / OLD).exists()
 
 

@@ -72,6 +72,8 @@ class Vehicle:
         for _ in range(max_polls):
             if not self.proto.busy:
                 break
+            if self.proto._erasing is not None:
+                self.proto._erasing.result(5.0)  # the worker's deletions (the next poll says so)
             self.t += 0.01
             self.proto.poll()
         return self.sent[n0:]
@@ -338,40 +340,38 @@ def test_erase_deletes_the_finished_logs_only_and_logging_goes_on(logs):
     assert v.said[-1] == "log erase: no finished log to delete" and (d / "companion-now.mcap").exists()
 
 
-def test_erase_deletes_within_the_polls_deadline_at_least_one_a_poll(tmp_path, monkeypatch):
-    """Unlinking a large file takes milliseconds: a poll deletes while its deadline (the
-    receive budget's, POLL_S at most) allows, and at least one file, so an erase always ends."""
+def test_erase_deletes_on_a_worker_never_in_a_poll(tmp_path, monkeypatch):
+    """Unlinking a large file takes milliseconds (10-13 ms for a synced 24 MB one here), more
+    than a 10 ms tick: no poll deletes; a worker thread does, and the erase always ends."""
     d = tmp_path / "logs"
     for k in range(20):
         make_log(d / f"companion-{k:02}.mcap", 1, mtime=1_700_000_000 + k)
-    now = [0.0]
-    real = lp.delete
+    real, threads = lp.delete, []
 
-    def timed_delete(f, cost_s):
-        now[0] += cost_s
+    def slow_delete(f):
+        threads.append(threading.current_thread())
+        time.sleep(0.003)
         return real(f)
 
-    def erase(cost_s: float, budget_s: float) -> list[int]:
-        monkeypatch.setattr(lp, "delete", lambda f: timed_delete(f, cost_s))
-        v = Vehicle(d)
-        v.proto.perf = lambda: now[0]
-        v.proto.erase()
-        per_poll = []
-        while v.proto.busy:
-            n = len(list(d.glob("*.mcap")))
-            v.proto.poll(deadline=now[0] + budget_s)
-            per_poll.append(n - len(list(d.glob("*.mcap"))))
-        return per_poll
-
-    assert erase(0.0001, 0.00035) == [4] * 5  # 0.1 ms each, 0.35 ms left: four a poll
-    for k in range(20):
-        make_log(d / f"companion-{k:02}.mcap", 1, mtime=1_700_000_000 + k)
-    assert erase(0.003, 0.008) == [1] * 20  # 3 ms each: past POLL_S (2 ms) after the first
-    assert not list(d.glob("*.mcap"))
+    monkeypatch.setattr(lp, "delete", slow_delete)
+    v = Vehicle(d)
+    v.proto.erase()
+    longest, t_end = 0.0, time.monotonic() + 10.0
+    while v.proto.busy and time.monotonic() < t_end:
+        t0 = time.perf_counter()
+        v.proto.poll(deadline=t0 + 0.00035)
+        longest = max(longest, time.perf_counter() - t0)
+        time.sleep(0.001)
+    assert not v.proto.busy and not list(d.glob("*.mcap"))
+    assert v.said[-1] == "log erase: 20 log(s) deleted; the log being written is kept"
+    assert len(threads) == 20 and all(t.name.startswith("log-erase") for t in threads)
+    assert threading.main_thread() not in threads
+    assert longest < 0.003, f"a poll took {longest * 1e3:.2f} ms"  # never one deletion's time
+    v.proto.close()
 
 
 # --- rotation --------------------------------------------------------------------------------
-def test_after_a_rotation_the_live_file_is_never_offered_as_finished_nor_erased(tmp_path):
+def test_after_a_rotation_the_live_file_is_never_offered_as_finished_nor_erased(tmp_path, monkeypatch):
     """The vehicle's LogFiles holds the first log object (companion/app.py); the log goes on in
     new files (companion/logrotate.py). The file being written is offered as being written and
     is never erased; so is the old one while the worker is still closing it."""
@@ -399,8 +399,11 @@ def test_after_a_rotation_the_live_file_is_never_offered_as_finished_nor_erased(
     old, cur = v.files.scan()
     assert (old.current, old.size) == (False, first.path.stat().st_size) and first.finished
     assert cur.current and cur.path == live.path and cur.size == live.flushed_bytes + len(CLOSING_TAIL)
+    threads, real = [], lp.delete
+    monkeypatch.setattr(lp, "delete", lambda f: (threads.append(threading.current_thread().name), real(f))[1])
     v.proto.erase()
     v.run()
+    assert threads and all(t.startswith("log-rotate") for t in threads)  # the rotation's worker
     assert v.said[-1] == "log erase: 1 log(s) deleted; the log being written is kept"
     assert not first.path.exists() and live.path.exists()
     assert [(m.id, m.size) for m in v.listing()] == [(1, live.flushed_bytes + len(CLOSING_TAIL))]

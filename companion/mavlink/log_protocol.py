@@ -26,15 +26,19 @@ vehicle side these clients are written against:
 - **LOG_REQUEST_END**: the transfer stops. Logging never stopped (ArduPilot closes the log
   it reads; the companion goes on writing its own).
 - **LOG_ERASE**: deletes every listed log but the one being written (the robot keeps
-  logging), one file a poll and more while the poll's deadline allows, then says how many
-  in a STATUSTEXT. It is a write: signing applies as to every message, and the vehicle asks
-  the ground-station control (companion/mavlink/gcs_control.py) first.
+  logging) on a worker thread, never the loop's (unlinking a synced 24 MB file takes 10-13 ms
+  here, ext4, a tick is 10): the log rotation's worker (companion/logrotate.py: one thread,
+  so an erase never runs beside a prune), else one of its own alike. The poll that finds it
+  done says how many in a STATUSTEXT; the logs being deleted are not listed meanwhile. It
+  is a write: signing applies as to every message, and the vehicle asks the ground-station
+  control (companion/mavlink/gcs_control.py) first.
 - **A station gone quiet**: as ArduPilot, nothing is sent while the requesting station's last
   HEARTBEAT is older than ``HEARTBEAT_WAIT_S`` (or none was heard): a client that went away
   is not streamed the rest of a log; one that comes back is served where it stopped.
 - **Armed**: as ArduPilot, log requests are refused while armed ("Disarm for log download",
   once per arming) and a transfer in progress pauses until the vehicle is disarmed; an erase
-  is refused. The link's bandwidth and the loop's time belong to driving then.
+  is refused (one handed to the worker before arming goes on, off the loop). The link's
+  bandwidth and the loop's time belong to driving then.
 
 Never stalling the 100 Hz loop: LOG_ENTRY and LOG_DATA leave through a token bucket of
 ``TX_PER_S`` messages a second on a network link (25 a control period at 100 Hz, 225 kB/s of
@@ -51,9 +55,11 @@ from __future__ import annotations
 import os
 import time
 from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Callable
 
+from companion.logrotate import start_worker
 from companion.mavlink.log_files import LogFile, LogFiles, delete
 from companion.mavlink.receive_budget import TokenBucket
 
@@ -63,7 +69,6 @@ SERIAL_SHARE = 0.3  # of a serial link's capacity, the rest left to telemetry an
 FRAME_BYTES = 110  # a LOG_DATA frame: MAVLink 2 header 10, payload 97, checksum 2, and a bit
 POLL_S = 0.002  # time spent sending per poll at most (s, perf_counter)
 MAX_PENDING = 32  # LOG_REQUEST_DATA ranges queued at most
-ERASE_PER_POLL = 16  # files deleted per poll at most (fewer once the poll's deadline has passed)
 SAY_EVERY_S = 1.0  # the same STATUSTEXT at most this often
 HEARTBEAT_WAIT_S = 3.0  # nothing sent while the requester's HEARTBEAT is older (ArduPilot's 3 s)
 LOG_TYPES = frozenset({"LOG_REQUEST_LIST", "LOG_REQUEST_DATA", "LOG_REQUEST_END", "LOG_ERASE"})
@@ -108,8 +113,11 @@ class LogProtocol:
         self._id = -1
         self._fd: int | None = None
         self._ranges: deque[_Range] = deque()
-        self._erase: deque[LogFile] = deque()
-        self._erased = self._erase_failed = 0
+        self._erase: list[LogFile] = []  # being deleted by the worker (not listed meanwhile)
+        self._erasing: Future | None = None  # its deletions: (deleted, why not for the others)
+        self._pool: ThreadPoolExecutor | None = None  # the worker, when the log has no rotation:
+        if self.files.directory is not None and self._rotation() is None:  # started here, not in a tick
+            self._pool = start_worker("log-erase")
         self._warned_armed = False
         self._said: dict[str, float] = {}
         self.stats = {"entries": 0, "data": 0, "bytes": 0, "refused": 0, "dropped": 0, "erased": 0}
@@ -203,36 +211,42 @@ class LogProtocol:
             self._fd = None
 
     def erase(self) -> None:
-        """LOG_ERASE from a station allowed to write: delete the finished logs, a few a poll."""
+        """LOG_ERASE from a station allowed to write: the finished logs, handed to the worker."""
         if self.armed():
             self._say_once(4, "log erase refused: disarm first")
             return
-        if self._erase:
+        if self._erasing is not None:
             return  # erasing already
         self.end()
         self._entries.clear()
-        self._erase.extend(self.files.erasable())
-        self._erased = self._erase_failed = 0
+        self._erase = self.files.erasable()
         self.listing = None
         if not self._erase:
             self.say(6, "log erase: no finished log to delete")
+            return
+        worker = self._rotation()
+        if worker is None:
+            if self._pool is None:  # closed, and asked again
+                self._pool = start_worker("log-erase")
+            worker = self._pool
+        self._erasing = worker.submit(_delete_all, list(self._erase))
 
-    def _erase_step(self, stop: float) -> None:
-        """Delete queued logs until ``stop`` (perf_counter), at least one: unlinking a large
-        file takes milliseconds (14-20 ms for 24 MB measured here, ext4), a tick is 10."""
-        for k in range(min(ERASE_PER_POLL, len(self._erase))):
-            if k and self.perf() >= stop:
-                break
-            why = delete(self._erase.popleft())
-            if why is None:
-                self._erased += 1
-            else:
-                self._erase_failed += 1
-                self._say_once(4, f"log erase: {why}")
-        if not self._erase:
-            self.stats["erased"] += self._erased
-            kept = f", {self._erase_failed} could not be deleted" if self._erase_failed else ""
-            self.say(6, f"log erase: {self._erased} log(s) deleted{kept}; the log being written is kept")
+    def _rotation(self):
+        """The log rotation's worker (companion/logrotate.py Rotation.submit), if the log rotates."""
+        return getattr(self.files.current, "rotation", None)
+
+    def _erase_done(self) -> None:
+        """The worker's deletions are over: say so (each failure, then how many)."""
+        try:
+            erased, whys = self._erasing.result()
+        except Exception as e:  # noqa: BLE001 - the worker's failure is said, never raised into the loop
+            erased, whys = 0, [f"failed: {e}"]
+        self._erase, self._erasing = [], None
+        for why in whys:
+            self._say_once(4, f"log erase: {why}")
+        self.stats["erased"] += erased
+        kept = f", {len(whys)} could not be deleted" if whys else ""
+        self.say(6, f"log erase: {erased} log(s) deleted{kept}; the log being written is kept")
 
     def _say_once(self, severity: int, text: str) -> None:
         now = self.clock()
@@ -245,18 +259,18 @@ class LogProtocol:
     # --- sending -------------------------------------------------------------------------------
     @property
     def busy(self) -> bool:
-        """Something is waiting to be sent or deleted."""
-        return bool(self._entries or self._ranges or self._erase)
+        """Something is waiting to be sent, or being deleted."""
+        return bool(self._entries or self._ranges or self._erasing is not None)
 
     def poll(self, deadline: float | None = None) -> None:
         """Send what is due within the budget, until ``deadline`` (perf_counter) at the latest."""
+        if self._erasing is not None and self._erasing.done():
+            self._erase_done()
         if not self.busy or self.armed():
             return  # nothing to do, or paused while armed (ArduPilot's handle_log_send)
         stop = self.perf() + POLL_S
         if deadline is not None:
             stop = min(stop, deadline)
-        if self._erase:
-            self._erase_step(stop)
         if self.heard is not None:
             last = self.heard(self._src)
             if last is None or self.clock() - last > HEARTBEAT_WAIT_S:
@@ -310,3 +324,19 @@ class LogProtocol:
 
     def close(self) -> None:
         self.end()
+        if self._pool is not None:  # its deletions finish first (the rotation's: at the log's close)
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+
+def _delete_all(files: list[LogFile]) -> tuple[int, list[str]]:
+    """On the worker: delete each listed log that is still the file listed; how many, and
+    why not for the others."""
+    erased, whys = 0, []
+    for f in files:
+        why = delete(f)
+        if why is None:
+            erased += 1
+        else:
+            whys.append(why)
+    return erased, whys
