@@ -184,3 +184,17 @@ def test_second_station_denied_over_udp():
         finally:
             a.close()
             b.close()
+
+
+def test_rate_limit_once_a_second_per_key_and_bounded():
+    """companion/mavlink/rate_limit.py: what the endpoint's three rate-limited texts share."""
+    from companion.mavlink.rate_limit import RateLimit
+    now = [10.0]
+    r = RateLimit(lambda: now[0], 1.0, max_keys=3)
+    assert r.due("a") and not r.due("a") and r.due("b")
+    now[0] += 0.999
+    assert not r.due("a") and r.due("a", now=11.0)  # the caller's time, when it has it
+    assert not r.due("a") and not r.due("b", now=10.5)
+    for k in range(4):
+        assert r.due(k)
+    assert len(r._last) <= 4 and r.due("a")  # past max_keys all were forgotten: "a" is due again

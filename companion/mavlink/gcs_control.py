@@ -20,13 +20,13 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import common as ml
 
+from companion.mavlink.rate_limit import RateLimit
 from companion.params import Params
 
 READ_COMMANDS = frozenset({ml.MAV_CMD_REQUEST_MESSAGE, ml.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
                            ml.MAV_CMD_GET_HOME_POSITION, ml.MAV_CMD_GET_MESSAGE_INTERVAL})
 MISSION_WRITES = frozenset({"MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_CLEAR_ALL",
                             "MISSION_SET_CURRENT", "MISSION_WRITE_PARTIAL_LIST"})
-SAY_EVERY_S = 1.0
 
 
 class GcsControl:
@@ -35,7 +35,7 @@ class GcsControl:
         self.params, self.armed, self.clock = params, armed, clock
         self.owner: int | None = None  # system id of the station that armed
         self.heard: dict[int, float] = {}  # system id -> wall time of its last GCS HEARTBEAT
-        self._said: dict[int, float] = {}  # system id -> when it was last told it is denied
+        self._said = RateLimit(clock, max_keys=256)  # system id -> when it was last told it is denied
         self.denied = 0
 
     def allowed(self) -> range | None:
@@ -61,14 +61,8 @@ class GcsControl:
         return f"{what} denied: ground station {self.owner} is in control (armed), not {sysid}"
 
     def say(self, sysid: int) -> bool:
-        """Whether to send the reason of a denial now (rate-limited per station)."""
-        now = self.clock()
-        if now - self._said.get(sysid, -1e9) < SAY_EVERY_S:
-            return False
-        if len(self._said) > 256:
-            self._said.clear()
-        self._said[sysid] = now
-        return True
+        """Whether to send the reason of a denial now (once a second per station)."""
+        return self._said.due(sysid)
 
     def heartbeat(self, sysid: int, now: float) -> None:
         self.heard[sysid] = now  # at most 256 keys

@@ -34,6 +34,7 @@ from pymavlink.dialects.v20 import common as ml
 
 from companion.manual import RcOverride, from_manual_control
 from companion.mavlink import modes
+from companion.mavlink.rate_limit import RateLimit
 from mission.items import GLOBAL_FRAMES
 
 GOTO_MESSAGES = frozenset({"SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"})
@@ -43,7 +44,6 @@ CHANGE_MODE = ml.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
 IGNORE_X, IGNORE_Y = ml.POSITION_TARGET_TYPEMASK_X_IGNORE, ml.POSITION_TARGET_TYPEMASK_Y_IGNORE
 LOCAL_NED, LOCAL_OFFSET_NED = ml.MAV_FRAME_LOCAL_NED, ml.MAV_FRAME_LOCAL_OFFSET_NED
 BODY_FRAMES = frozenset({ml.MAV_FRAME_BODY_NED, ml.MAV_FRAME_BODY_OFFSET_NED})
-SAY_EVERY_S = 1.0
 
 
 def local_target(frame: int, x: float, y: float, pose) -> tuple[float, float] | str:
@@ -75,17 +75,13 @@ class Guidance:
     def __init__(self, v) -> None:
         self.v = v
         self.rc = RcOverride()
-        self._said: dict[str, float] = {}  # refusal text (digits left out) -> when last said
+        self._said = RateLimit(v.clock)  # refusal text (digits left out) -> when last said
         self.counts = {"goto": 0, "sticks": 0, "sticks_dropped": 0}
 
     def _say(self, why: str, now: float) -> None:
         """A refusal of a message that has no answer, each kind at most once a second (a
         stream of position targets or RC overrides must not become a stream of texts)."""
-        key = "".join(c for c in why if not c.isdigit())
-        if now - self._said.get(key, -1e9) >= SAY_EVERY_S:
-            if len(self._said) > 64:
-                self._said.clear()
-            self._said[key] = now
+        if self._said.due("".join(c for c in why if not c.isdigit()), now):
             self.v.statustext(4, why)
 
     # --- DO_REPOSITION (companion/mavlink/commands.py hands it here) ------------------------
@@ -127,15 +123,8 @@ class Guidance:
         if t in STICK_MESSAGES and (m.target if t == "MANUAL_CONTROL" else m.target_system) != self.v.sysid:
             self.v.stats["ignored"] += 1
             return
-        why = self.v._denied(m, "manual control" if t in STICK_MESSAGES else "position target")
-        if why is not None:
-            if why:
-                self.v.statustext(4, why)
-            return
-        if t in STICK_MESSAGES:
-            self._stick(m, now)
-        else:
-            self._position_target(m, now)
+        act = self._stick if t in STICK_MESSAGES else self._position_target
+        self.v._if_allowed(m, "manual control" if t in STICK_MESSAGES else "position target", lambda: act(m, now))
 
     def _stick(self, m, now: float) -> None:
         if m.get_type() == "MANUAL_CONTROL":

@@ -61,6 +61,7 @@ from typing import Callable
 
 from companion.logrotate import start_worker
 from companion.mavlink.log_files import LogFile, LogFiles, delete
+from companion.mavlink.rate_limit import RateLimit
 from companion.mavlink.receive_budget import TokenBucket
 
 DATA_LEN = 90  # LOG_DATA.data: bytes per message (MAVLink common.xml)
@@ -69,7 +70,6 @@ SERIAL_SHARE = 0.3  # of a serial link's capacity, the rest left to telemetry an
 FRAME_BYTES = 110  # a LOG_DATA frame: MAVLink 2 header 10, payload 97, checksum 2, and a bit
 POLL_S = 0.002  # time spent sending per poll at most (s, perf_counter)
 MAX_PENDING = 32  # LOG_REQUEST_DATA ranges queued at most
-SAY_EVERY_S = 1.0  # the same STATUSTEXT at most this often
 HEARTBEAT_WAIT_S = 3.0  # nothing sent while the requester's HEARTBEAT is older (ArduPilot's 3 s)
 LOG_TYPES = frozenset({"LOG_REQUEST_LIST", "LOG_REQUEST_DATA", "LOG_REQUEST_END", "LOG_ERASE"})
 
@@ -119,7 +119,7 @@ class LogProtocol:
         if self.files.directory is not None and self._rotation() is None:  # started here, not in a tick
             self._pool = start_worker("log-erase")
         self._warned_armed = False
-        self._said: dict[str, float] = {}
+        self._said = RateLimit(clock)  # the same STATUSTEXT at most once a second
         self.stats = {"entries": 0, "data": 0, "bytes": 0, "refused": 0, "dropped": 0, "erased": 0}
 
     # --- requests ----------------------------------------------------------------------------
@@ -249,11 +249,7 @@ class LogProtocol:
         self.say(6, f"log erase: {erased} log(s) deleted{kept}; the log being written is kept")
 
     def _say_once(self, severity: int, text: str) -> None:
-        now = self.clock()
-        if now - self._said.get(text, -1e9) >= SAY_EVERY_S:
-            if len(self._said) > 64:
-                self._said.clear()
-            self._said[text] = now
+        if self._said.due(text):
             self.say(severity, text)
 
     # --- sending -------------------------------------------------------------------------------
