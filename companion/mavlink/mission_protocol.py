@@ -132,32 +132,34 @@ class MissionProtocol:
             self._refuse(partner, MISSION_DENIED, "another upload is in progress", mt)
             return
         self._up = None
-        if mt == TYPE_FENCE and self.fence is not None:
-            self._fence_count(partner, count)
-            return
-        if mt in (TYPE_FENCE, TYPE_RALLY):
-            if count == 0:
-                self._ack(partner, MISSION_ACCEPTED, mt)
-            else:
-                self._refuse(partner, MISSION_UNSUPPORTED, "geofence and rally points are not supported", mt)
-            return
-        if mt != TYPE_MISSION:
-            self._refuse(partner, MISSION_UNSUPPORTED, f"mission type {mt}", mt)
-            return
-        why = self.upload_refusal()
-        if why:
-            self._refuse(partner, MISSION_DENIED, why)
-            return
+        fence = mt == TYPE_FENCE and self.fence is not None
+        if not fence:
+            if mt in (TYPE_FENCE, TYPE_RALLY):
+                if count == 0:
+                    self._ack(partner, MISSION_ACCEPTED, mt)
+                else:
+                    self._refuse(partner, MISSION_UNSUPPORTED, "geofence and rally points are not supported", mt)
+                return
+            if mt != TYPE_MISSION:
+                self._refuse(partner, MISSION_UNSUPPORTED, f"mission type {mt}", mt)
+                return
+            why = self.upload_refusal()  # a fence is taken in any mode
+            if why:
+                self._refuse(partner, MISSION_DENIED, why)
+                return
         lim = self.params().mis_max_items
         if count > lim:
-            self._refuse(partner, MISSION_NO_SPACE, f"{count} items, at most {lim} (mis_max_items)")
-            return
-        if count == 0:
+            self._refuse(partner, MISSION_NO_SPACE, f"{count} items, at most {lim} (mis_max_items)", mt)
+        elif count == 0 and fence:
+            self.fence.clear()
+            self._ack(partner, MISSION_ACCEPTED, mt)
+            self.statustext(6, "fence cleared: the wall is the fence")
+        elif count == 0:
             self._store([])
             self._ack(partner, MISSION_ACCEPTED, mt)
-            return
-        self._up = _Upload(partner, count, mt)
-        self._request()
+        else:
+            self._up = _Upload(partner, count, mt)
+            self._request()
 
     def _on_item(self, partner, m) -> None:
         up = self._up
@@ -191,57 +193,41 @@ class MissionProtocol:
             self._request()
             return
         self._up = None
-        if up.mission_type == TYPE_FENCE:
-            self._fence_done(partner, up)
-            return
+        self._done(partner, up)
+
+    def _done(self, partner, up: _Upload) -> None:
+        """The whole upload came: store it (a fence: in force), or refuse it keeping what was."""
+        fence = up.mission_type == TYPE_FENCE
         try:
-            home = has_home(up.items, self.home_item())
-            plan = check_mission(up.items, self.params(), home)
-            if self.fence is not None:
-                self.fence.check_mission(up.items, home, plan)
-            why = self.upload_refusal()
-            if why:
-                raise MissionError(MISSION_DENIED, why)
+            notes = self.fence.store(up.items) if fence else self._store_checked(up.items)
         except MissionError as e:
             self._last_ack = (partner, up.count - 1, e.code)
-            self._refuse(partner, e.code, str(e))
-            return
-        self._store(up.items)
-        self.stats["uploads"] += 1
-        self._last_ack = (partner, up.count - 1, MISSION_ACCEPTED)
-        self._ack(partner, MISSION_ACCEPTED, mt)
-        self.statustext(6, f"mission stored: {up.count} items")
-
-    def _fence_count(self, partner, count: int) -> None:
-        lim = self.params().mis_max_items
-        if count > lim:
-            self._refuse(partner, MISSION_NO_SPACE, f"{count} items, at most {lim} (mis_max_items)", TYPE_FENCE)
-        elif count == 0:
-            self.fence.clear()
-            self._ack(partner, MISSION_ACCEPTED, TYPE_FENCE)
-            self.statustext(6, "fence cleared: the wall is the fence")
-        else:
-            self._up = _Upload(partner, count, TYPE_FENCE)
-            self._request()
-
-    def _fence_done(self, partner, up: _Upload) -> None:
-        try:
-            notes = self.fence.store(up.items)
-        except MissionError as e:
-            self._last_ack = (partner, up.count - 1, e.code)
-            self._refuse(partner, e.code, str(e), TYPE_FENCE)
+            self._refuse(partner, e.code, str(e), up.mission_type)
             return
         self.stats["uploads"] += 1
         self._last_ack = (partner, up.count - 1, MISSION_ACCEPTED)
-        self._ack(partner, MISSION_ACCEPTED, TYPE_FENCE)
-        self.statustext(6, f"fence stored: {up.count} items")
+        self._ack(partner, MISSION_ACCEPTED, up.mission_type)
+        self.statustext(6, f"{'fence' if fence else 'mission'} stored: {up.count} items")
         for text in notes:
             self.statustext(4, text)
         try:  # the mission stays; AUTO refuses to drive it out of the fence (companion/modes.py)
-            if self.items:
+            if fence and self.items:
                 self.fence.check_mission(self.items, has_home(self.items, self.home_item()))
         except MissionError as e:
             self.statustext(4, f"the stored mission leaves the fence: {e}")
+
+    def _store_checked(self, items: list[MissionItem]) -> tuple[str, ...]:
+        """A mission upload's last checks (the whole mission, the fence in force, the vehicle
+        not driving), then stored; MissionError refuses it. Nothing more to say: ()."""
+        home = has_home(items, self.home_item())
+        plan = check_mission(items, self.params(), home)
+        if self.fence is not None:
+            self.fence.check_mission(items, home, plan)
+        why = self.upload_refusal()
+        if why:
+            raise MissionError(MISSION_DENIED, why)
+        self._store(items)
+        return ()
 
     def _cancel(self, code: int, reason: str, seq: int | None = None) -> None:
         up, self._up = self._up, None
