@@ -15,7 +15,8 @@ Every mode keeps the suction running: the fan is never stopped on a wall. A mode
   a mission (before arming and MISSION_START).
 - AUTO: the stored mission's reference, item by item; at its end, HOLD. Refused (MissionError)
   when the path from the robot leaves the geofence in force (companion/mavlink/fence_protocol.py).
-- RTL: a straight return to the position the companion started at; at its end, HOLD.
+- RTL: a straight return to home, where the robot was last armed (ArduPilot sets home at
+  arming: companion/app.py); at its end, HOLD.
 
 A driving mode drives only while armed: ``start`` builds its plan (refused with a reason,
 e.g. no mission stored), called on entering it armed and on arming in it; GUIDED's is None

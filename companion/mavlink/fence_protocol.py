@@ -85,7 +85,9 @@ class FenceStore:
 
     # --- the protocol's --------------------------------------------------------------------
     def served(self) -> list[MissionItem]:
-        """What a fence download serves: what is in force."""
+        """What a fence download serves: the items as uploaded, or with none the wall's usable
+        rectangle (``wall_fence``). Not always what is in force: after a wall parameter change
+        the stored items no longer fit, ``fence`` is the wall alone while this still serves them."""
         return list(self.items) if self.items else wall_fence(self.wall())
 
     def check_item(self, it: MissionItem) -> None:
