@@ -85,7 +85,9 @@ class FenceStore:
 
     # --- the protocol's --------------------------------------------------------------------
     def served(self) -> list[MissionItem]:
-        """What a fence download serves: what is in force."""
+        """What a fence download serves: the items as uploaded, or with none the wall's usable
+        rectangle (``wall_fence``). Not always what is in force: after a wall parameter change
+        the stored items no longer fit, ``fence`` is the wall alone while this still serves them."""
         return list(self.items) if self.items else wall_fence(self.wall())
 
     def check_item(self, it: MissionItem) -> None:
@@ -114,8 +116,9 @@ class FenceStore:
         """The estimate beyond the effective fence by more than fs_fence_margin_m (NaN: no)."""
         return self.fence.clearance(x, y) < -self.params().fs_fence_margin_m
 
-    def check_mission(self, items: list[MissionItem], home_item: bool) -> None:
-        geo.check_mission(items, self.fence, self.params(), home_item)
+    def check_mission(self, items: list[MissionItem], home_item: bool, plan: MissionPlan | None = None) -> None:
+        """``plan``: mission/items.py check_mission's for these items (else built again)."""
+        geo.check_mission(items, self.fence, self.params(), home_item, plan)
 
     def check_plan(self, plan: MissionPlan) -> None:
         geo.check_plan(plan, self.fence)

@@ -5,7 +5,8 @@ Go-to (the vehicle's side: companion/guided.py):
   GLOBAL_INT; MAVProxy ``guided LAT LON ALT``: GLOBAL_RELATIVE_ALT; x, y = lat, lon x 1e7) or
   COMMAND_LONG (param5, param6 = lat, lon in degrees: float32, about 0.5 m here). param1
   ground speed (< 0 or NaN: default), param2 MAV_DO_REPOSITION_FLAGS_CHANGE_MODE (1) switches
-  to GUIDED (without it, outside GUIDED: DENIED, as ArduPilot Rover), param3/param4 (loiter
+  to GUIDED once the go-to is accepted (a refused one leaves the mode as it was; without the
+  flag, outside GUIDED: DENIED, as ArduPilot Rover), param3/param4 (loiter
   radius, yaw) and the altitude are not used by a wall robot. lat = lon = 0: DENIED (Rover's).
   One COMMAND_ACK: ACCEPTED, or DENIED with the reason in a STATUSTEXT.
 - SET_POSITION_TARGET_GLOBAL_INT (frames 0, 3, 5, 6, 10, 11: lat_int, lon_int) and
@@ -33,6 +34,7 @@ from pymavlink.dialects.v20 import common as ml
 
 from companion.manual import RcOverride, from_manual_control
 from companion.mavlink import modes
+from companion.mavlink.rate_limit import RateLimit
 from mission.items import GLOBAL_FRAMES
 
 GOTO_MESSAGES = frozenset({"SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"})
@@ -42,7 +44,6 @@ CHANGE_MODE = ml.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
 IGNORE_X, IGNORE_Y = ml.POSITION_TARGET_TYPEMASK_X_IGNORE, ml.POSITION_TARGET_TYPEMASK_Y_IGNORE
 LOCAL_NED, LOCAL_OFFSET_NED = ml.MAV_FRAME_LOCAL_NED, ml.MAV_FRAME_LOCAL_OFFSET_NED
 BODY_FRAMES = frozenset({ml.MAV_FRAME_BODY_NED, ml.MAV_FRAME_BODY_OFFSET_NED})
-SAY_EVERY_S = 1.0
 
 
 def local_target(frame: int, x: float, y: float, pose) -> tuple[float, float] | str:
@@ -74,17 +75,13 @@ class Guidance:
     def __init__(self, v) -> None:
         self.v = v
         self.rc = RcOverride()
-        self._said: dict[str, float] = {}  # refusal text (digits left out) -> when last said
+        self._said = RateLimit(v.clock)  # refusal text (digits left out) -> when last said
         self.counts = {"goto": 0, "sticks": 0, "sticks_dropped": 0}
 
     def _say(self, why: str, now: float) -> None:
         """A refusal of a message that has no answer, each kind at most once a second (a
         stream of position targets or RC overrides must not become a stream of texts)."""
-        key = "".join(c for c in why if not c.isdigit())
-        if now - self._said.get(key, -1e9) >= SAY_EVERY_S:
-            if len(self._said) > 64:
-                self._said.clear()
-            self._said[key] = now
+        if self._said.due("".join(c for c in why if not c.isdigit()), now):
             self.v.statustext(4, why)
 
     # --- DO_REPOSITION (companion/mavlink/commands.py hands it here) ------------------------
@@ -102,15 +99,21 @@ class Guidance:
         if isinstance(target, str):
             return f"go-to refused: {target}"
         flags = p[1] if p[1] is not None and math.isfinite(p[1]) else 0.0
-        if core.mode is not modes.GUIDED:
-            if not int(flags) & CHANGE_MODE:
-                return f"go-to refused: in {core.mode.name}, not GUIDED (param2 flag 1 changes mode)"
-            why = core.set_mode(modes.GUIDED)
-            if why:
-                return why
         speed = p[0] if p[0] is not None and math.isfinite(p[0]) else None
+        if core.mode is modes.GUIDED:
+            self.counts["goto"] += 1
+            return core.goto(*target, speed)
+        if not int(flags) & CHANGE_MODE:
+            return f"go-to refused: in {core.mode.name}, not GUIDED (param2 flag 1 changes mode)"
         self.counts["goto"] += 1
-        return core.goto(*target, speed)
+        plan = core.plan_goto(*target, speed)  # first: a refused go-to leaves the mode as it was
+        if isinstance(plan, str):
+            return plan
+        why = core.set_mode(modes.GUIDED)
+        if why:
+            return why
+        core.drive_goto(plan, *target)
+        return None
 
     # --- the messages --------------------------------------------------------------------------
     def handle(self, m, now: float) -> None:
@@ -120,15 +123,8 @@ class Guidance:
         if t in STICK_MESSAGES and (m.target if t == "MANUAL_CONTROL" else m.target_system) != self.v.sysid:
             self.v.stats["ignored"] += 1
             return
-        why = self.v._denied(m, "manual control" if t in STICK_MESSAGES else "position target")
-        if why is not None:
-            if why:
-                self.v.statustext(4, why)
-            return
-        if t in STICK_MESSAGES:
-            self._stick(m, now)
-        else:
-            self._position_target(m, now)
+        act = self._stick if t in STICK_MESSAGES else self._position_target
+        self.v._if_allowed(m, "manual control" if t in STICK_MESSAGES else "position target", lambda: act(m, now))
 
     def _stick(self, m, now: float) -> None:
         if m.get_type() == "MANUAL_CONTROL":
