@@ -114,9 +114,8 @@ def prearm_refusal(v: Companion, force: bool = False) -> str | None:
     faults = getattr(v.hw, "device_faults", ())
     if faults:
         return f"device not ok: {', '.join(faults)}"
-    fence = getattr(v.vehicle, "fence", None)  # ArduPilot's fence pre-arm check
-    e = s.estimate
-    if fence is not None and fence.breached(e.x_m, e.y_m):
+    if _outside_fence(v):  # ArduPilot's fence pre-arm check
+        e = s.estimate
         return f"outside the geofence at ({e.x_m:.2f}, {e.y_m:.2f}) m"
     link_check = getattr(v.vehicle, "arm_refusal", None)  # the MAVLink endpoint's; LocalLink has none
     why = link_check() if link_check is not None else None
@@ -136,15 +135,18 @@ def _gcs_lost(v: Companion) -> bool:
     return v.armed and last is not None and v.wall_clock() - last > v.params.fs_gcs_timeout_s
 
 
-def _fence_breached(v: Companion) -> bool:
-    """Armed, and the estimate beyond the fence in force by more than fs_fence_margin_m
+def _outside_fence(v: Companion) -> bool:
+    """The estimate beyond the fence in force by more than fs_fence_margin_m
     (companion/mavlink/fence_protocol.py; an endpoint with no fence store, LocalLink, has no
-    fence). HOLD stops the tracks; no action lowers the suction."""
+    fence)."""
     fence = getattr(v.vehicle, "fence", None)
-    if not v.armed or fence is None:
-        return False
     e = v.sample.estimate
-    return fence.breached(e.x_m, e.y_m)
+    return fence is not None and fence.breached(e.x_m, e.y_m)
+
+
+def _fence_breached(v: Companion) -> bool:
+    """Armed and outside the fence. HOLD stops the tracks; no action lowers the suction."""
+    return v.armed and _outside_fence(v)
 
 
 @dataclass(frozen=True)
