@@ -11,7 +11,8 @@ under it behind the Hardware boundary (companion/hardware.py).
 Inside, in data-flow order: the drivable reference (companion/drivable.py, the heading a
 skid-steered robot can hold on the path), the trajectory controller (FLCT or PID), then the
 suction controller (companion/suction.py) on the commanded traction, its set-point raised
-by the grip boost when the tracks slip (companion/grip_boost.py). A failsafe that asks
+by the grip boost when the tracks slip or the robot creeps off the path, and through each
+new path's start-up turn (companion/grip_boost.py; ``prepare`` starts it). A failsafe that asks
 for full suction overrides the fan with ``fan_max_rpm``.
 """
 
@@ -81,6 +82,7 @@ class ControlCore:
         companion/scheduler.py; companion/sideslip_tables.py says why); a piece reached
         before its table is built is driven on a stand-in."""
         self.ctrl.reset()
+        self.suction.grip.start()
         if not defer:
             self.drivable.prepare(trajectory)
             return
@@ -104,7 +106,7 @@ class ControlCore:
             cmd, err = self.ctrl.update(est, ref, dp_pa)
             accel = self.ctrl.last_accel_demand
             turning = ref.psi_dot_rps != 0.0
-        self.suction.grip.update(t_s, est)
+        self.suction.grip.update(t_s, est, None if err is None else err.ey_m)
         fan = self.suction.update(t_s, est.psi_rad, dp_pa, cmd, accel, est.v_mps, turning)
         fan_rpm = self.p.fan_max_rpm if full_suction else fan.fan_rpm
         self.suction.sent(fan_rpm)  # bumpless: an override is where the fan's ramp goes on from

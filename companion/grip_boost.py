@@ -11,7 +11,19 @@ friction: the boost multiplies the set-point by
                                  + grip_vy_gain max(<|vy|> - grip_vy_ref_mps, 0),
 
 capped at grip_boost_max, <.> a first-order low-pass of grip_tau_s, fed only while the
-estimate is healthy. It only ever rises (a wall that gripped less once is not trusted again
+estimate is healthy. Two more pieces of evidence and one floor (campaign figures in
+docs/design.md):
+- the start-up floor: from a new path's start (ControlCore.prepare) the factor is at least
+  grip_start_boost until the robot has stayed within grip_start_window_m of the path for
+  grip_start_settle_s, then ramps to 1 over grip_start_ramp_s. The start-up turn asks the
+  most traction of the flight, before 1 s of slip is evidence: on the campaign's heaviest
+  robots on its most slippery walls it slid at 0.8-3.9 s, or dipped below the true dp_min.
+- slip seen under the floor counts at the learnt pressure: at small slip Wong's shear law
+  gives i ~ F / (mu N), so the signals are multiplied by factor / boost. Without it the floor
+  hid the evidence: the boost stayed at 1, and when the floor came down the robot crabbed.
+- creep: once converged, the lateral error low-passed beyond grip_creep_ref_m adds
+  grip_creep_gain per metre. A heavy robot on a slippery wall crabbing on a straight line
+  sits 3-4 cm off the path while the tracks show neither slip. It only ever rises (a wall that gripped less once is not trusted again
 until the companion restarts) and nothing on the link can lower it: its parameters are
 config-only. The fan saturates at fan_max_rpm if b Ks dp_min is beyond it: the robot's limit,
 the safe state.
@@ -31,28 +43,68 @@ from companion.params import Params
 
 
 class GripBoost:
-    """The set-point's multiplier ``boost`` (>= 1), updated each control period."""
+    """The set-point's multiplier ``factor`` (>= 1): the boost learnt from the tracks
+    (``boost``), floored at grip_start_boost from a new path's ``start`` until the robot has
+    converged onto it, then ramped down. Updated each control period."""
 
     def __init__(self, p: Params) -> None:
         self.p = p
         self.boost = 1.0
         self._slip = 0.0  # low-passed slip_excess (-)
         self._vy = 0.0  # low-passed |vy_excess| (m/s)
+        self._ey = 0.0  # low-passed |lateral error| once converged (m)
         self._t: float | None = None
+        self._floor = 1.0  # the start-up floor now
+        self._in_s = 0.0  # time spent inside grip_start_window_m since the floor was raised
+        self._ramp_s: float | None = None  # time since the floor started down; None: held
 
-    def update(self, t_s: float, est: StateEstimate) -> float:
+    def start(self) -> None:
+        """A new path is about to be followed: its start-up turn gets the floor again."""
+        self._floor, self._in_s, self._ramp_s, self._ey = self.p.grip_start_boost, 0.0, None, 0.0
+
+    @property
+    def factor(self) -> float:
+        if self.p.grip_boost != "on":
+            return 1.0
+        return max(self.boost, self._floor)
+
+    def update(self, t_s: float, est: StateEstimate, ey_m: float | None = None) -> float:
+        """``ey_m``: the lateral error to the path while one is followed, else None."""
         p = self.p
         if p.grip_boost != "on":
             return self.boost
         dt = 0.0 if self._t is None else min(max(t_s - self._t, 0.0), 0.1)
         self._t = t_s
+        if ey_m is not None and self._floor > 1.0:
+            self._lower_floor(dt, abs(ey_m))
         if est.health is not Health.OK:
             return self.boost  # the slip states of a degraded estimate are not evidence
         a = min(dt / p.grip_tau_s, 1.0)
-        self._slip += a * (est.slip_excess - self._slip)
-        self._vy += a * (abs(est.vy_excess_mps) - self._vy)
+        # Under the start-up floor the tracks slip at a higher pressure than the learnt boost
+        # would hold: Wong's shear law at small slip is i ~ F / (mu N), so the slip and the
+        # sideslip seen at factor x the set-point are taken as factor / boost times that.
+        scale = max(self._floor, self.boost) / self.boost
+        self._slip += a * (scale * est.slip_excess - self._slip)
+        self._vy += a * (scale * abs(est.vy_excess_mps) - self._vy)
+        creep = 0.0
+        if ey_m is not None and self._ramp_s is not None and abs(ey_m) < 1.0:
+            self._ey += a * (abs(ey_m) - self._ey)  # converged once: drifting off is evidence
+            creep = p.grip_creep_gain * max(self._ey - p.grip_creep_ref_m, 0.0)
         want = (1.0 + p.grip_slip_gain * max(self._slip - p.grip_slip_ref, 0.0)
-                + p.grip_vy_gain * max(self._vy - p.grip_vy_ref_mps, 0.0))
+                + p.grip_vy_gain * max(self._vy - p.grip_vy_ref_mps, 0.0) + creep)
         if want > self.boost:
             self.boost = min(want, p.grip_boost_max)
         return self.boost
+
+    def _lower_floor(self, dt: float, ey: float) -> None:
+        """Hold the floor until the robot has been within grip_start_window_m of the path for
+        grip_start_settle_s, then take it down to 1 over grip_start_ramp_s."""
+        p = self.p
+        if self._ramp_s is None:
+            self._in_s = self._in_s + dt if ey < p.grip_start_window_m else 0.0
+            if self._in_s >= p.grip_start_settle_s:
+                self._ramp_s = 0.0
+            return
+        self._ramp_s += dt
+        left = 1.0 - self._ramp_s / p.grip_start_ramp_s if p.grip_start_ramp_s > 0.0 else 0.0
+        self._floor = 1.0 + (p.grip_start_boost - 1.0) * max(left, 0.0)

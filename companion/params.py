@@ -83,6 +83,26 @@ COMPANION_SPECS = register((
     param("grip_boost_max", 1.5, "-", 1.0, 10.0, "safety",
        "Largest boost. Chosen: Ks x 1.5 = 3 held every run of the robustness campaign that slid "
        "at Ks = 2 (docs/design.md).", config_only=_GRIP, mav_id="SUCT_GRIP_MAX"),
+    param("grip_start_boost", 1.5, "-", 1.0, 10.0, "safety",
+       "Boost floor from a new path's start until the robot has converged onto it (the "
+       "start-up turn asks the most traction, before the tracks' slip is evidence); 1: none. "
+       "Chosen: the cap, grip_boost_max.", config_only=_GRIP, mav_id="SUCT_GRIP_START"),
+    param("grip_start_window_m", 0.02, "m", 0.0, 10.0, "safety",
+       "Lateral error within which the robot counts as converged onto the path.",
+       config_only=_GRIP, mav_id="SUCT_GRIP_WIN"),
+    param("grip_start_settle_s", 1.0, "s", 0.0, 600.0, "safety",
+       "Time within grip_start_window_m before the start-up floor comes down.",
+       config_only=_GRIP, mav_id="SUCT_GRIP_SETTLE"),
+    param("grip_start_ramp_s", 2.0, "s", 0.0, 600.0, "safety",
+       "Time over which the start-up floor comes down to 1 (the set-point's own fall is rate "
+       "limited too, setpoint_rate_limit_pa_s).", config_only=_GRIP, mav_id="SUCT_GRIP_RAMP"),
+    param("grip_creep_ref_m", 0.015, "m", 0.0, 10.0, "safety",
+       "Once converged, lateral error (low-passed over grip_tau_s) beyond which the boost rises: "
+       "the robot creeping off the path sideways is grip short of the model's.",
+       config_only=_GRIP, mav_id="SUCT_GRIP_CRP"),
+    param("grip_creep_gain", 20.0, "1/m", 0.0, 1000.0, "safety",
+       "Boost per metre of lateral error beyond grip_creep_ref_m. Chosen: 2.5 cm beyond it is +0.5.",
+       config_only=_GRIP, mav_id="SUCT_GRIP_CRP_G"),
     param("traction_margin", 1.25, "-", 1.0, 10.0, "safety",
        "With pressure_setpoint='traction': factor on the pressure the traction asked now needs "
        "(the paper's Ks = 2 stays on the static conditions). Chosen: covers the one-tick lag "

@@ -63,7 +63,7 @@ class SuctionController:
         sp, dp_min = self._rule(psi, track, accel_demand, dp_now, v)
         if turning:
             sp = max(sp, self.model.turn_floor_pa)
-        return sp * self.grip.boost, dp_min
+        return sp * self.grip.factor, dp_min
 
     def _rule(self, psi, track, accel_demand, dp_now, v) -> tuple[float, float]:
         p, mdl = self.p, self.model

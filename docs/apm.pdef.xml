@@ -836,6 +836,35 @@
         <field name="Range">1 10</field>
         <field name="ReadOnly">True</field>
       </param>
+      <param humanName="Boost floor from a new path's start until the robot has..." name="SUCT_GRIP_START" documentation="Boost floor from a new path's start until the robot has converged onto it (the start-up turn asks the most traction, before the tracks' slip is evidence); 1: none. Chosen: the cap, grip_boost_max. Parameter file and --set: grip_start_boost. Read-only over MAVLink: the grip boost only raises suction: nothing remote may lower it." user="Advanced">
+        <field name="Range">1 10</field>
+        <field name="ReadOnly">True</field>
+      </param>
+      <param humanName="Lateral error within which the robot counts as converged..." name="SUCT_GRIP_WIN" documentation="Lateral error within which the robot counts as converged onto the path. Parameter file and --set: grip_start_window_m. Read-only over MAVLink: the grip boost only raises suction: nothing remote may lower it." user="Advanced">
+        <field name="Units">m</field>
+        <field name="Range">0 10</field>
+        <field name="ReadOnly">True</field>
+      </param>
+      <param humanName="Time within grip_start_window_m before the start-up floor..." name="SUCT_GRIP_SETTLE" documentation="Time within grip_start_window_m before the start-up floor comes down. Parameter file and --set: grip_start_settle_s. Read-only over MAVLink: the grip boost only raises suction: nothing remote may lower it." user="Advanced">
+        <field name="Units">s</field>
+        <field name="Range">0 600</field>
+        <field name="ReadOnly">True</field>
+      </param>
+      <param humanName="Time over which the start-up floor comes down to 1 (the..." name="SUCT_GRIP_RAMP" documentation="Time over which the start-up floor comes down to 1 (the set-point's own fall is rate limited too, setpoint_rate_limit_pa_s). Parameter file and --set: grip_start_ramp_s. Read-only over MAVLink: the grip boost only raises suction: nothing remote may lower it." user="Advanced">
+        <field name="Units">s</field>
+        <field name="Range">0 600</field>
+        <field name="ReadOnly">True</field>
+      </param>
+      <param humanName="Once converged, lateral error (low-passed over grip_tau_s)..." name="SUCT_GRIP_CRP" documentation="Once converged, lateral error (low-passed over grip_tau_s) beyond which the boost rises: the robot creeping off the path sideways is grip short of the model's. Parameter file and --set: grip_creep_ref_m. Read-only over MAVLink: the grip boost only raises suction: nothing remote may lower it." user="Advanced">
+        <field name="Units">m</field>
+        <field name="Range">0 10</field>
+        <field name="ReadOnly">True</field>
+      </param>
+      <param humanName="Boost per metre of lateral error beyond grip_creep_ref_m" name="SUCT_GRIP_CRP_G" documentation="Boost per metre of lateral error beyond grip_creep_ref_m. Chosen: 2.5 cm beyond it is +0.5. Parameter file and --set: grip_creep_gain. Read-only over MAVLink: the grip boost only raises suction: nothing remote may lower it." user="Advanced">
+        <field name="Units">1/m</field>
+        <field name="Range">0 1000</field>
+        <field name="ReadOnly">True</field>
+      </param>
       <param humanName="With pressure_setpoint='traction': factor on the pressure..." name="SUCT_TRAC_MARGIN" documentation="With pressure_setpoint='traction': factor on the pressure the traction asked now needs (the paper's Ks = 2 stays on the static conditions). Chosen: covers the one-tick lag of the asked forces and a 20% error in mu. Parameter file and --set: traction_margin." user="Standard">
         <field name="Range">1 10</field>
       </param>

@@ -140,3 +140,87 @@ def test_the_first_tick_ramps_from_the_fan_command_start_up_left():
     assert r.fan_rpm >= p.fan_max_rpm - p.fan_rate_limit_rpm_s / p.ctrl_rate_hz - 1e-6
     unseeded = ControlCore.on(p, SimpleNamespace()).step(0.0, est, 8100.0, None)
     assert unseeded.fan_rpm < 0.8 * p.fan_max_rpm  # what it guards against: a one-tick drop
+
+
+
+def _drive(g, t0, seconds, ey_m=0.0, **kw):
+    n = int(round(seconds * 100))
+    for k in range(n):
+        g.update(t0 + k * 0.01, _est(t0 + k * 0.01, **kw), ey_m)
+    return t0 + n * 0.01
+
+
+def test_start_up_floor_holds_until_converged_then_ramps_down():
+    p = Params().replace(grip_start_boost=1.5, grip_start_window_m=0.02, grip_start_settle_s=1.0,
+                         grip_start_ramp_s=2.0)
+    g = GripBoost(p)
+    assert g.factor == 1.0  # no path yet: nothing to start
+    g.start()
+    assert g.factor == 1.5  # raised before the first metre, for the start-up turn
+    t = _drive(g, 0.0, 10.0, ey_m=None)  # parked, no path followed: the floor stays
+    t = _drive(g, t, 20.0, ey_m=0.10)  # converging: 10 cm off the path
+    assert g.factor == 1.5
+    t = _drive(g, t, 0.5, ey_m=0.01)
+    t = _drive(g, t, 0.6, ey_m=0.03)  # crossed the path, not settled on it: the clock restarts
+    t = _drive(g, t, 1.0, ey_m=0.01)
+    assert g.factor == 1.5
+    t = _drive(g, t, 1.0, ey_m=0.01)  # within 2 cm for 1 s, then half the 2 s ramp
+    assert g.factor == pytest.approx(1.25, abs=0.01)
+    t = _drive(g, t, 1.1, ey_m=0.01)
+    assert g.factor == 1.0 and g.boost == 1.0  # the floor was never evidence: nothing learnt
+    g.start()  # a new path: its start-up turn gets the floor again
+    assert g.factor == 1.5
+
+
+def test_start_up_floor_yields_to_a_higher_learnt_boost_and_to_off():
+    p = Params().replace(grip_start_boost=1.2)
+    g = GripBoost(p)
+    g.start()
+    _feed(g, 0.0, 1000, slip=0.3)
+    assert g.boost == p.grip_boost_max and g.factor == g.boost
+    g = GripBoost(p.replace(grip_boost="off"))
+    g.start()
+    assert g.factor == 1.0
+    g = GripBoost(p.replace(grip_start_boost=1.0))
+    g.start()
+    assert g.factor == 1.0
+
+
+def test_slip_under_the_floor_counts_as_slip_at_the_learnt_pressure():
+    """At 1.5x the pressure a slip of 0.1 is what 0.1 x 1.5 / b would be at the boost b (i ~
+    F / (mu N)): b = 1 + 5 (0.15 / b - 0.1), b^2 - 0.5 b - 0.75 = 0, b = 1.151."""
+    p = Params()
+    g = GripBoost(p)
+    g.start()
+    _drive(g, 0.0, 10.0, ey_m=0.10, slip=0.10)
+    assert g.boost == pytest.approx((0.5 + math.sqrt(0.25 + 3.0)) / 2.0, abs=1e-3)
+    g = GripBoost(p)  # without the floor the same slip is at the reference: no boost
+    _drive(g, 0.0, 10.0, ey_m=0.10, slip=0.10)
+    assert g.boost == 1.0
+
+
+def test_creeping_off_the_path_once_converged_raises_the_boost():
+    p = Params()
+    g = GripBoost(p)
+    g.start()
+    t = _drive(g, 0.0, 5.0, ey_m=0.20)  # the start-up offset is not evidence
+    assert g.boost == 1.0
+    t = _drive(g, t, 4.0, ey_m=0.005)  # converged: the floor comes down
+    assert g.factor == 1.0
+    _drive(g, t, 10.0, ey_m=-0.035)  # then 3.5 cm off, either side
+    want = 1.0 + p.grip_creep_gain * (0.035 - p.grip_creep_ref_m)
+    assert g.boost == pytest.approx(want, abs=1e-3)
+
+
+def test_start_up_floor_scales_the_setpoint_from_the_core_prepare():
+    from common.params import spec
+    from companion.core import ControlCore
+    p = Params()
+    core = ControlCore(p)
+    sp0, _ = core.suction.setpoint(math.pi / 2)
+    core.prepare(scenario.load("paper_straight").trajectory)
+    sp1, _ = core.suction.setpoint(math.pi / 2)
+    assert sp1 == pytest.approx(p.grip_start_boost * sp0, rel=1e-9)
+    for name in ("grip_start_boost", "grip_start_window_m", "grip_start_settle_s",
+                 "grip_start_ramp_s", "grip_creep_ref_m", "grip_creep_gain"):
+        assert spec(name).config_only, name

@@ -74,10 +74,12 @@ def test_shutdown_leaves_the_robot_safe_tracks_stopped_fan_holding():
     assert app.set_mode(modes.AUTO) is None and app.arm(True, False) is None
     _ticks(app, 2.0)
     assert app.hw.cmd[0] != 0.0 or app.hw.cmd[1] != 0.0  # it was driving
+    psi = app.sample.estimate.psi_rad  # the heading safe_state holds the robot at
     app.safe_state()
     assert app.hw.cmd[0] == 0.0 and app.hw.cmd[1] == 0.0
-    sp, _ = app.core.suction.setpoint(app.hw.read().estimate.psi_rad)
-    assert app.hw.cmd[2] >= app.core.suction.initial_fan_rpm(sp) - 1e-9  # the fan keeps the robot on
+    sp, _ = app.core.suction.setpoint(psi)
+    # the fan keeps the robot on (the test's hardware keeps the command as a float32: 0.002 rpm)
+    assert app.hw.cmd[2] >= app.core.suction.initial_fan_rpm(sp) - 0.01
     assert not app.armed and app.mode is modes.HOLD
     app.close()
 

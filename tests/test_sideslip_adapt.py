@@ -90,9 +90,12 @@ def test_closed_loop_a_robot_off_the_belief_is_brought_back_to_its_path(name, pl
     """On the truth (the estimate's noise apart): a heavy robot on a slippery wall driving
     straight crabs far more than the model believes; a light one on the circle slides less
     in its turn. Adapting the sideslip halves the tail errors or better (measured off:
-    8.6 mm / 4.0 deg straight, 3.9 mm / 1.8 deg circle; on: 1.8 mm / 0.84 deg, 1.7 mm / 0.77 deg)."""
+    8.6 mm / 4.0 deg straight, 3.9 mm / 1.8 deg circle; on: 1.8 mm / 0.84 deg, 1.7 mm / 0.77 deg).
+    The grip boost's start-up floor is off here: the adaptation alone is under test. With it
+    the heavy robot converges without the overshoot its crab is learnt from fastest, and its
+    heading tail is 1.6 deg (docs/design.md)."""
     s = scenario.load(name)
-    p = s.make_params().replace(estimator="truth")
+    p = s.make_params().replace(estimator="truth", grip_start_boost=1.0)
     off = run(s, p.replace(sideslip_adapt="off"), keep_series=False, plant=plant).metrics
     on = run(s, p, keep_series=False, plant=plant).metrics
     assert not on["slid"] and not off["slid"]
