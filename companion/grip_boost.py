@@ -23,7 +23,8 @@ docs/design.md):
   hid the evidence: the boost stayed at 1, and when the floor came down the robot crabbed.
 - creep: once converged, the lateral error low-passed beyond grip_creep_ref_m adds
   grip_creep_gain per metre. A heavy robot on a slippery wall crabbing on a straight line
-  sits 3-4 cm off the path while the tracks show neither slip. It only ever rises (a wall that gripped less once is not trusted again
+  sits 3-4 cm off the path while the tracks show neither slip.
+The boost only ever rises (a wall that gripped less once is not trusted again
 until the companion restarts) and nothing on the link can lower it: its parameters are
 config-only. The fan saturates at fan_max_rpm if b Ks dp_min is beyond it: the robot's limit,
 the safe state.

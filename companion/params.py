@@ -88,17 +88,20 @@ COMPANION_SPECS = register((
        "start-up turn asks the most traction, before the tracks' slip is evidence); 1: none. "
        "Chosen: the cap, grip_boost_max.", config_only=_GRIP, mav_id="SUCT_GRIP_START"),
     param("grip_start_window_m", 0.02, "m", 0.0, 10.0, "safety",
-       "Lateral error within which the robot counts as converged onto the path.",
+       "Lateral error within which the robot counts as converged onto the path. Chosen inside "
+       "adapt_window_m; the one value flown on the campaign (docs/design.md).",
        config_only=_GRIP, mav_id="SUCT_GRIP_WIN"),
     param("grip_start_settle_s", 1.0, "s", 0.0, 600.0, "safety",
-       "Time within grip_start_window_m before the start-up floor comes down.",
+       "Time within grip_start_window_m before the start-up floor comes down. Chosen: the one "
+       "value flown on the campaign.",
        config_only=_GRIP, mav_id="SUCT_GRIP_SETTLE"),
     param("grip_start_ramp_s", 2.0, "s", 0.0, 600.0, "safety",
        "Time over which the start-up floor comes down to 1 (the set-point's own fall is rate "
        "limited too, setpoint_rate_limit_pa_s).", config_only=_GRIP, mav_id="SUCT_GRIP_RAMP"),
     param("grip_creep_ref_m", 0.015, "m", 0.0, 10.0, "safety",
        "Once converged, lateral error (low-passed over grip_tau_s) beyond which the boost rises: "
-       "the robot creeping off the path sideways is grip short of the model's.",
+       "the robot creeping off the path sideways is grip short of the model's. Chosen: with 3 cm "
+       "and 10 per metre 39 of 71 campaign rows passed the tail band, 47 with these (docs/design.md).",
        config_only=_GRIP, mav_id="SUCT_GRIP_CRP"),
     param("grip_creep_gain", 20.0, "1/m", 0.0, 1000.0, "safety",
        "Boost per metre of lateral error beyond grip_creep_ref_m. Chosen: 2.5 cm beyond it is +0.5.",

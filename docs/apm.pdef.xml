@@ -840,12 +840,12 @@
         <field name="Range">1 10</field>
         <field name="ReadOnly">True</field>
       </param>
-      <param humanName="Lateral error within which the robot counts as converged..." name="SUCT_GRIP_WIN" documentation="Lateral error within which the robot counts as converged onto the path. Parameter file and --set: grip_start_window_m. Read-only over MAVLink: the grip boost only raises suction: nothing remote may lower it." user="Advanced">
+      <param humanName="Lateral error within which the robot counts as converged..." name="SUCT_GRIP_WIN" documentation="Lateral error within which the robot counts as converged onto the path. Chosen inside adapt_window_m; the one value flown on the campaign (docs/design.md). Parameter file and --set: grip_start_window_m. Read-only over MAVLink: the grip boost only raises suction: nothing remote may lower it." user="Advanced">
         <field name="Units">m</field>
         <field name="Range">0 10</field>
         <field name="ReadOnly">True</field>
       </param>
-      <param humanName="Time within grip_start_window_m before the start-up floor..." name="SUCT_GRIP_SETTLE" documentation="Time within grip_start_window_m before the start-up floor comes down. Parameter file and --set: grip_start_settle_s. Read-only over MAVLink: the grip boost only raises suction: nothing remote may lower it." user="Advanced">
+      <param humanName="Time within grip_start_window_m before the start-up floor..." name="SUCT_GRIP_SETTLE" documentation="Time within grip_start_window_m before the start-up floor comes down. Chosen: the one value flown on the campaign. Parameter file and --set: grip_start_settle_s. Read-only over MAVLink: the grip boost only raises suction: nothing remote may lower it." user="Advanced">
         <field name="Units">s</field>
         <field name="Range">0 600</field>
         <field name="ReadOnly">True</field>
@@ -855,7 +855,7 @@
         <field name="Range">0 600</field>
         <field name="ReadOnly">True</field>
       </param>
-      <param humanName="Once converged, lateral error (low-passed over grip_tau_s)..." name="SUCT_GRIP_CRP" documentation="Once converged, lateral error (low-passed over grip_tau_s) beyond which the boost rises: the robot creeping off the path sideways is grip short of the model's. Parameter file and --set: grip_creep_ref_m. Read-only over MAVLink: the grip boost only raises suction: nothing remote may lower it." user="Advanced">
+      <param humanName="Once converged, lateral error (low-passed over grip_tau_s)..." name="SUCT_GRIP_CRP" documentation="Once converged, lateral error (low-passed over grip_tau_s) beyond which the boost rises: the robot creeping off the path sideways is grip short of the model's. Chosen: with 3 cm and 10 per metre 39 of 71 campaign rows passed the tail band, 47 with these (docs/design.md). Parameter file and --set: grip_creep_ref_m. Read-only over MAVLink: the grip boost only raises suction: nothing remote may lower it." user="Advanced">
         <field name="Units">m</field>
         <field name="Range">0 10</field>
         <field name="ReadOnly">True</field>
