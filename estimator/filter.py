@@ -35,6 +35,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from common.angles import wrap_pi
+from estimator.kernels import scalar_close, scalar_gain
 from estimator.process import IPSI, NX, predict_state
 from estimator.sideslip import SideslipModel
 
@@ -63,8 +64,9 @@ class UnicycleEKF(ExtendedKalmanFilter):
     # The updates below are the same operations as written out with ``@`` and np.outer, in
     # the same order (bit for bit: tests/test_ekf_speed_equivalence.py), with ndarray.dot for
     # ``@`` (numpy 2's matmul costs ~1.4 us a call on these 9x9 / 9 arrays, dot ~0.7 us: the
-    # same BLAS call) and a broadcast product for np.outer (~2.2 us, the Python wrapper).
-    # Measured (timeit, the same P, the gyro row): fuse_scalar 20 -> 14 us, 3.5 calls a tick.
+    # same BLAS call). The scalar update's elementwise steps between its products are two
+    # jitted kernels (estimator/kernels.py): timeit, the same P and gyro row, 13.5 -> 7.1 us
+    # (the numpy forms before: 20 -> 14 us against ``@`` / np.outer); 3.5 calls a tick.
     def fuse_scalar(self, h: np.ndarray, innov: float, r: float, gate: float) -> tuple[bool, float]:
         """Fuse one scalar measurement with row h, innovation z - h(x), variance r.
         Returns (accepted, normalised squared innovation)."""
@@ -74,18 +76,8 @@ class UnicycleEKF(ExtendedKalmanFilter):
         d2 = innov * innov / s
         if d2 > gate:
             return False, d2
-        k = pht / s
-        ikh = _E - k[:, None] * h
-        A = ikh.dot(P).dot(ikh.T)
-        kk = k[:, None] * k
-        kk *= r
-        A += kk
-        P = A + A.T
-        P *= 0.5
-        self.P = P
-        x = self.x + k * innov
-        x[IPSI] = wrap_pi(x.item(IPSI))  # on a Python float: the same value, 3x cheaper
-        self.x = x
+        k, ikh = scalar_gain(pht, h, s)
+        self.P, self.x = scalar_close(ikh.dot(P).dot(ikh.T), k, r, self.x, innov, IPSI)
         return True, d2
 
     def fuse_vector(self, H: np.ndarray, innov: np.ndarray, R: np.ndarray, gate: float) -> tuple[bool, float]:

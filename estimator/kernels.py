@@ -1,0 +1,60 @@
+"""The filter's elementwise arithmetic, jitted (numba): the steps of the measurement updates
+(estimator/filter.py) between their matrix products.
+
+The matrix products stay numpy's (``ndarray.dot``, BLAS): their rounding is the BLAS
+kernel's (FMA, its order of summation, chosen by the CPU at run time), which a loop here
+could match on one machine only. What is here is elementwise: each entry the same IEEE
+operations in the same order as the numpy expression it replaces (no fastmath, so LLVM
+neither contracts a * b + c into an FMA nor reorders), hence the same numbers to the bit
+(tests/test_ekf_speed_equivalence.py; replays of recorded closed-loop runs unchanged).
+
+Why: in numpy each of those expressions is a call with its own temporary (~0.5-1 us on a
+9 x 9, whatever the size); the scalar update had ten of them. Measured (timeit, the same P
+and gyro row, this 2-core box): fuse_scalar 13.5 -> 7.1 us, 3.5 calls a 100 Hz tick.
+
+numba's disk cache (cache=True) keys each kernel on this file.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_JIT = {"cache": True}  # no fastmath: bit-identical to the numpy forms
+_TWO_PI = 2.0 * math.pi
+
+
+@njit(**_JIT)
+def scalar_gain(pht, h, s):
+    """k = pht / s and I - k h^T (numpy: ``pht / s``, ``_E - k[:, None] * h``)."""
+    n = pht.shape[0]
+    k = pht / s
+    ikh = np.empty((n, n))
+    for i in range(n):
+        ki = k[i]
+        for j in range(n):
+            ikh[i, j] = (1.0 if i == j else 0.0) - ki * h[j]
+    return k, ikh
+
+
+@njit(**_JIT)
+def scalar_close(A, k, r, x, innov, ipsi):
+    """The scalar Joseph update's end from A = (I - k h) P (I - k h)^T: P = sym(A + r k k^T)
+    and x + k innov with x[ipsi] wrapped to [-pi, pi) (numpy: ``kk = k[:, None] * k; kk *=
+    r; A += kk; P = A + A.T; P *= 0.5``, ``x + k * innov``, common.angles.wrap_pi)."""
+    n = k.shape[0]
+    for i in range(n):
+        ki = k[i]
+        for j in range(n):
+            A[i, j] += ki * k[j] * r
+    P = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            P[i, j] = (A[i, j] + A[j, i]) * 0.5
+    xo = np.empty(n)
+    for i in range(n):
+        xo[i] = x[i] + k[i] * innov
+    xo[ipsi] = (xo[ipsi] + math.pi) % _TWO_PI - math.pi
+    return P, xo
