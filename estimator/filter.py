@@ -36,7 +36,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from common.angles import wrap_pi
 from estimator.kernels import scalar_close, scalar_gain
-from estimator.process import IPSI, NX, predict_state
+from estimator.process import IPSI, NX, SS_OFF, predict_kernel
 from estimator.sideslip import SideslipModel
 
 _E = np.eye(NX)
@@ -56,10 +56,11 @@ class UnicycleEKF(ExtendedKalmanFilter):
 
     def predict_x(self, u: float = 0.0) -> None:
         """u is the step dt. Sets F at the prior state, then moves x through f (one pass:
-        estimator/process.py predict_state, the same numbers as jacobian_f and f_state)."""
-        x, self.F = predict_state(self.x, u, self.vy_tau_s, self.slip_tau_s, self.ss, self.yb_tau_s)
-        x[IPSI] = wrap_pi(x.item(IPSI))
-        self.x = x
+        estimator/process.py predict_state's kernel, the same numbers as jacobian_f and
+        f_state), the heading wrapped."""
+        ss = self.ss
+        self.x, self.F = predict_kernel(self.x, float(u), self.vy_tau_s, self.slip_tau_s, self.yb_tau_s,
+                                        SS_OFF if ss is None else ss.k, ss is not None, True)
 
     # The updates below are the same operations as written out with ``@`` and np.outer, in
     # the same order (bit for bit: tests/test_ekf_speed_equivalence.py), with ndarray.dot for

@@ -46,13 +46,13 @@ import math
 from typing import Any
 
 import numpy as np
+from numba import njit
 
-from estimator.sideslip import SideslipModel
+from estimator.sideslip import SideslipModel, grad_of, vy_of
 
 NX = 9
 IX, IY, IPSI, IV, IW, IB, IVY, IS, IYB = range(NX)
 _TWO_PI = 2.0 * math.pi
-_EYE = np.eye(NX)
 
 
 def advance_pose(X: float, Y: float, psi: float, v: float, vy: float, w: float,
@@ -76,10 +76,21 @@ def jacobian_f(x: np.ndarray, dt: float, vy_tau_s: float = 10.0, slip_tau_s: flo
     return predict_state(x, dt, vy_tau_s, slip_tau_s, ss, yb_tau_s, with_f=False)[1]
 
 
-def _pose_rows(psi: float, v: float, w: float, vy: float, dt: float,
-               ss: SideslipModel | None) -> tuple[float, float, float, float]:
-    """(dX', dY') over dt and the X', Y' rows of F (d/d psi, v, w, vy), as Python floats;
-    vy the total lateral speed (state + model) at (psi, v, w)."""
+# The model's kernels (numba; ``predict_state`` and ``output_jacobian`` call them): scalar
+# arithmetic and one F, where the Python forms spent their time in the interpreter and in
+# ~20 single-entry writes. The same IEEE operations in the same order (no fastmath; cos,
+# sin, exp and tanh the C library's, as Python's math; no ``**``: libm's pow(x, 2) is not
+# always x * x) so the same numbers to the bit (tests/test_ekf_speed_equivalence.py against
+# the forms they replace). Measured (timeit, sideslip model on, this 2-core box):
+# predict_state 5.2 -> 2.1 us, output_jacobian 4.4 -> 1.6 us; predict_state runs 1.3 times a
+# 100 Hz tick, output_jacobian once.
+SS_OFF = (0.0, 0.0, 0.0, 1.0, 0.0)  # SideslipModel.k of no model: vy_of, grad_of give 0
+
+
+@njit(cache=True, inline="always")
+def _pose_rows(psi, v, w, vy, dt, k):
+    """(dX', dY') over dt and the X', Y' rows of F (d/d psi, v, w, vy); vy the total lateral
+    speed (state + model) at (psi, v, w), k the sideslip model's constants."""
     pm = psi + 0.5 * w * dt
     c, s = math.cos(pm), math.sin(pm)
     vc_s = v * c - vy * s
@@ -88,13 +99,38 @@ def _pose_rows(psi: float, v: float, w: float, vy: float, dt: float,
     dyp = vc_s * dt  # dY'/dpsi_m
     x_psi, x_v, x_w, x_vy = dxp, dt * c, dxp * 0.5 * dt, -dt * s
     y_psi, y_v, y_w, y_vy = dyp, dt * s, dyp * 0.5 * dt, dt * c
-    if ss is not None and ss.c != 0.0:
-        g_psi, g_v, g_w = ss.grad(psi, v, w)
-        k = -dt * s
-        x_psi, x_v, x_w = x_psi + k * g_psi, x_v + k * g_v, x_w + k * g_w
-        k = dt * c
-        y_psi, y_v, y_w = y_psi + k * g_psi, y_v + k * g_v, y_w + k * g_w
+    if k[0] != 0.0:
+        g_psi, g_v, g_w = grad_of(k, psi, v, w)
+        a = -dt * s
+        x_psi, x_v, x_w = x_psi + a * g_psi, x_v + a * g_v, x_w + a * g_w
+        a = dt * c
+        y_psi, y_v, y_w = y_psi + a * g_psi, y_v + a * g_v, y_w + a * g_w
     return vc_s * dt, vs_c * dt, (x_psi, x_v, x_w, x_vy), (y_psi, y_v, y_w, y_vy)
+
+
+@njit(cache=True)
+def predict_kernel(x, dt, vy_tau_s, slip_tau_s, yb_tau_s, k, has_ss, wrap):
+    """(f(x, dt), F at x); wrap: the heading of f wrapped to [-pi, pi) (common.angles.wrap_pi)."""
+    psi, v, w, vy, s_, yb = x[IPSI], x[IV], x[IW], x[IVY], x[IS], x[IYB]
+    vy_m = vy + vy_of(k, psi, v, w) if has_ss else vy
+    dX, dY, rx, ry = _pose_rows(psi, v, w, vy_m, dt, k)
+    e_vy, e_s, e_yb = math.exp(-dt / vy_tau_s), math.exp(-dt / slip_tau_s), math.exp(-dt / yb_tau_s)
+    F = np.eye(NX)
+    F[IX, IPSI], F[IX, IV], F[IX, IW], F[IX, IVY] = rx[0], rx[1], rx[2], rx[3]
+    F[IY, IPSI], F[IY, IV], F[IY, IW], F[IY, IVY] = ry[0], ry[1], ry[2], ry[3]
+    F[IPSI, IW] = dt
+    F[IVY, IVY] = e_vy
+    F[IS, IS] = e_s
+    F[IYB, IYB] = e_yb
+    out = x.copy()
+    out[IX] += dX
+    out[IY] += dY
+    psi_n = psi + w * dt
+    out[IPSI] = (psi_n + math.pi) % _TWO_PI - math.pi if wrap else psi_n
+    out[IVY] = vy * e_vy
+    out[IS] = s_ * e_s
+    out[IYB] = yb * e_yb
+    return out, F
 
 
 def predict_state(x: np.ndarray, dt: float, vy_tau_s: float = 10.0, slip_tau_s: float = 5.0,
@@ -102,58 +138,41 @@ def predict_state(x: np.ndarray, dt: float, vy_tau_s: float = 10.0, slip_tau_s: 
                   with_f: bool = True) -> tuple[np.ndarray | None, np.ndarray]:
     """(f(x, dt), F at x) in one pass, the model of the module docstring (with_f False:
     (None, F)); ``f_state`` and ``jacobian_f`` are its two halves. One sideslip evaluation
-    and one cos/sin for both, F from a copy of the identity (np.eye costs 1.4 us, a copy
-    0.3 us), the scalars as Python floats (cheaper arithmetic than numpy's, the same
-    values): 9 us -> 4 us for the pair."""
-    psi, v, w, _, vy, s_, yb = x[IPSI:].tolist()
-    vy_m = vy + ss.vy(psi, v, w) if ss is not None else vy
-    dX, dY, rx, ry = _pose_rows(psi, v, w, vy_m, dt, ss)
-    e_vy, e_s, e_yb = math.exp(-dt / vy_tau_s), math.exp(-dt / slip_tau_s), math.exp(-dt / yb_tau_s)
-    F = _EYE.copy()
-    F[IX, IPSI], F[IX, IV], F[IX, IW], F[IX, IVY] = rx
-    F[IY, IPSI], F[IY, IV], F[IY, IW], F[IY, IVY] = ry
-    F[IPSI, IW] = dt
-    F[IVY, IVY] = e_vy
-    F[IS, IS] = e_s
-    F[IYB, IYB] = e_yb
-    if not with_f:
-        return None, F
-    out = x.copy()
-    out[IX] += dX
-    out[IY] += dY
-    out[IPSI] = psi + w * dt
-    out[IVY] = vy * e_vy
-    out[IS] = s_ * e_s
-    out[IYB] = yb * e_yb
-    return out, F
+    and one cos/sin for both (the kernel ``predict_kernel``)."""
+    out, F = predict_kernel(x, float(dt), vy_tau_s, slip_tau_s, yb_tau_s, SS_OFF if ss is None else ss.k,
+                            ss is not None, False)
+    return (out if with_f else None), F
 
 
-# The output predictor's Jacobian (estimator/output.py): the filter's F over the lag with the
-# rates taken from the samples (w = gyro - b, v = encoders / (1 + slip)); the rows of w and v
-# are the samples' dependence on b and slip. Set here from a template with the fixed entries.
-_OUT_F = np.eye(NX)
-_OUT_F[IW, IW] = _OUT_F[IV, IV] = 0.0
-_OUT_F[IW, IB] = -1.0
-
-
-def output_jacobian(x: np.ndarray, lag: float, k: float, vy_tau_s: float, slip_tau_s: float,
-                    ss: SideslipModel | None, yb_tau_s: float) -> np.ndarray:
-    """F of the output predictor's state ``lag`` after the horizon x; k the track ratio at
-    x. The same numbers as the filter's F (predict_state) edited entry by entry (w, v
-    columns moved to b and slip, their rows replaced), in one pass: 8.7 -> 4.5 us."""
-    psi, v, w, _, vy = x[IPSI:IVY + 1].tolist()
-    if ss is not None:
-        vy = vy + ss.vy(psi, v, w)
-    _, _, (x_psi, x_v, x_w, x_vy), (y_psi, y_v, y_w, y_vy) = _pose_rows(psi, v, w, vy, lag, ss)
-    F = _OUT_F.copy()
-    F[IX, IPSI], F[IX, IB], F[IX, IVY], F[IX, IS] = x_psi, -x_w, x_vy, -x_v * v / k
-    F[IY, IPSI], F[IY, IB], F[IY, IVY], F[IY, IS] = y_psi, -y_w, y_vy, -y_v * v / k
+@njit(cache=True)
+def _output_jacobian(x, lag, k, vy_tau_s, slip_tau_s, yb_tau_s, ss_k, has_ss):
+    """``output_jacobian``'s kernel."""
+    psi, v, w, vy = x[IPSI], x[IV], x[IW], x[IVY]
+    if has_ss:
+        vy = vy + vy_of(ss_k, psi, v, w)
+    rx, ry = _pose_rows(psi, v, w, vy, lag, ss_k)[2:]
+    F = np.eye(NX)  # the filter's F with the w, v columns moved to b and slip, their rows replaced
+    F[IW, IW] = F[IV, IV] = 0.0
+    F[IW, IB] = -1.0
+    F[IX, IPSI], F[IX, IB], F[IX, IVY], F[IX, IS] = rx[0], -rx[2], rx[3], -rx[1] * v / k
+    F[IY, IPSI], F[IY, IB], F[IY, IVY], F[IY, IS] = ry[0], -ry[2], ry[3], -ry[1] * v / k
     F[IPSI, IB] = -lag
     F[IV, IS] = -v / k
     F[IVY, IVY] = math.exp(-lag / vy_tau_s)
     F[IS, IS] = math.exp(-lag / slip_tau_s)
     F[IYB, IYB] = math.exp(-lag / yb_tau_s)
     return F
+
+
+def output_jacobian(x: np.ndarray, lag: float, k: float, vy_tau_s: float, slip_tau_s: float,
+                    ss: SideslipModel | None, yb_tau_s: float) -> np.ndarray:
+    """F of the output predictor's state ``lag`` after the horizon x; k the track ratio at
+    x. The output predictor's Jacobian (estimator/output.py): the filter's F over the lag
+    with the rates taken from the samples (w = gyro - b, v = encoders / (1 + slip)); the rows
+    of w and v are the samples' dependence on b and slip. The same numbers as the filter's F
+    (predict_state) edited entry by entry, in one pass."""
+    return _output_jacobian(x, float(lag), float(k), vy_tau_s, slip_tau_s, yb_tau_s,
+                            SS_OFF if ss is None else ss.k, ss is not None)
 
 
 def vy_variance(p: Any, w: float) -> float:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from numba import njit
+
 
 class SideslipModel:
     """Lateral speed of a skid turn from the track-wall friction balance (companion/model.py
@@ -27,31 +29,55 @@ class SideslipModel:
         self.lim = 0.5 * p.l
         self.glim = gain * self.lim  # the clamp on s0 (vy is evaluated ~20 times a tick)
         self.c = 0.0  # gain l / (2 mu_t F_N); 0 = off
+        self.k = (self.c, self.gcg, self.m, self.reg, self.glim)  # the constants, for the kernels
 
     def set_pressure(self, dp_pa: float) -> None:
         fn = dp_pa * self.ap - self.gsg
         self.c = self.gain * self.l / (2.0 * self.mu_t * fn) if fn > 0.0 and self.gain != 0.0 else 0.0
+        self.k = (self.c, self.gcg, self.m, self.reg, self.glim)
 
     def vy(self, psi: float, v: float, w: float) -> float:
-        c = self.c
-        if c == 0.0:
-            return 0.0
-        s0 = -(self.gcg * math.cos(psi) + self.m * v * w) * c * math.tanh(w / self.reg)
-        lim = self.glim
-        s0 = lim if s0 > lim else -lim if s0 < -lim else s0
-        return s0 * w
+        return _vy(self.k, psi, v, w)
 
     def grad(self, psi: float, v: float, w: float) -> tuple[float, float, float]:
         """(d vy / d psi, d vy / d v, d vy / d w)."""
-        if self.c == 0.0:
-            return 0.0, 0.0, 0.0
-        a = self.gcg * math.cos(psi) + self.m * v * w
-        th = math.tanh(w / self.reg)
-        s0 = -a * self.c * th
-        lim = self.gain * self.lim
-        if abs(s0) >= lim:
-            return 0.0, 0.0, (lim if s0 > 0 else -lim)
-        ds_psi = self.gcg * math.sin(psi) * self.c * th
-        ds_v = -self.m * w * self.c * th
-        ds_w = -self.c * (self.m * v * th + a * (1.0 - th * th) / self.reg)
-        return w * ds_psi, w * ds_v, s0 + w * ds_w
+        return _grad(self.k, psi, v, w)
+
+
+# The model's two functions on its constants k = (c, G cos(gamma), m, s0_reg, gain l / 2)
+# (SideslipModel.k), jitted for the kernels of estimator/process.py and estimator/output.py
+# and called as plain Python (py_func) by the methods above: one source for both. The same
+# IEEE operations either way (no fastmath; cos, sin and tanh are the C library's in both:
+# tests/test_ekf_speed_equivalence.py).
+@njit(cache=True, inline="always")
+def vy_of(k, psi, v, w):
+    """vy_model at (psi, v, w)."""
+    c = k[0]
+    if c == 0.0:
+        return 0.0
+    s0 = -(k[1] * math.cos(psi) + k[2] * v * w) * c * math.tanh(w / k[3])
+    lim = k[4]
+    s0 = lim if s0 > lim else -lim if s0 < -lim else s0
+    return s0 * w
+
+
+@njit(cache=True, inline="always")
+def grad_of(k, psi, v, w):
+    """(d vy / d psi, d vy / d v, d vy / d w) at (psi, v, w)."""
+    c = k[0]
+    if c == 0.0:
+        return 0.0, 0.0, 0.0
+    gcg, m, reg = k[1], k[2], k[3]
+    a = gcg * math.cos(psi) + m * v * w
+    th = math.tanh(w / reg)
+    s0 = -a * c * th
+    lim = k[4]
+    if abs(s0) >= lim:
+        return 0.0, 0.0, (lim if s0 > 0 else -lim)
+    ds_psi = gcg * math.sin(psi) * c * th
+    ds_v = -m * w * c * th
+    ds_w = -c * (m * v * th + a * (1.0 - th * th) / reg)
+    return w * ds_psi, w * ds_v, s0 + w * ds_w
+
+
+_vy, _grad = vy_of.py_func, grad_of.py_func
