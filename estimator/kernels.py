@@ -12,7 +12,8 @@ Why: in numpy each of those expressions is a call with its own temporary (~0.5-1
 9 x 9, whatever the size); the scalar update had ten of them. Measured (timeit, the same P
 and gyro row, this 2-core box): fuse_scalar 13.5 -> 7.1 us, 3.5 calls a 100 Hz tick.
 
-numba's disk cache (cache=True) keys each kernel on this file.
+numba's disk cache (cache=True) keys each kernel on this file. Without numba (estimator/jit.py)
+the two are their numpy forms.
 """
 
 from __future__ import annotations
@@ -20,7 +21,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from common.angles import wrap_pi
+from estimator.jit import HAVE_NUMBA, njit
 
 _JIT = {"cache": True}  # no fastmath: bit-identical to the numpy forms
 _TWO_PI = 2.0 * math.pi
@@ -58,3 +61,21 @@ def scalar_close(A, k, r, x, innov, ipsi):
         xo[i] = x[i] + k[i] * innov
     xo[ipsi] = (xo[ipsi] + math.pi) % _TWO_PI - math.pi
     return P, xo
+
+
+if not HAVE_NUMBA:  # the numpy forms (as estimator/filter.py had them before the kernels)
+    _E = np.eye(9)
+
+    def scalar_gain(pht, h, s):  # noqa: F811
+        k = pht / s
+        return k, _E - k[:, None] * h
+
+    def scalar_close(A, k, r, x, innov, ipsi):  # noqa: F811
+        kk = k[:, None] * k
+        kk *= r
+        A += kk
+        P = A + A.T
+        P *= 0.5
+        x = x + k * innov
+        x[ipsi] = wrap_pi(x.item(ipsi))
+        return P, x

@@ -22,8 +22,9 @@ import numpy as np
 
 from common.messages import EncoderMeasurement, ImuMeasurement
 from estimator.aid_sources.encoders import EncoderAiding
-from estimator.process import (IPSI, IS, IV, IW, IX, IY, NX, advance_pose, output_jacobian,
-                               predict_state, process_noise, slow_state_noise)
+from estimator.jit import HAVE_NUMBA, njit
+from estimator.process import (IB, IPSI, IS, IV, IVY, IW, IX, IY, IYB, NX, advance_pose, noise_constants,
+                               output_jacobian, predict_state, process_noise, slow_noise)
 from estimator.sideslip import SideslipModel
 
 
@@ -93,17 +94,45 @@ def output_covariance(p: Any, x: np.ndarray, P: np.ndarray, ss: SideslipModel, k
         P = F.dot(P).dot(F.T) + process_noise(p, lag, vy_var)
         return 0.5 * (P + P.T)
     F = output_jacobian(x, lag, k, p.ekf_vy_tau_s, p.ekf_slip_tau_s, ss, p.ekf_yaw_bias_tau_s)
+    c = noise_constants(p)
     v = x.item(IV)
-    Q = np.zeros((NX, NX))
-    t_imu, t_enc = 1.0 / p.imu_rate_hz, 1.0 / p.enc_rate_hz
-    rv = p.ekf_enc_sigma_mps ** 2 + (p.ekf_enc_slip_frac * v) ** 2
-    Q[IX, IX] = Q[IY, IY] = p.ekf_q_pos_mps ** 2 * lag + rv * t_enc * lag
-    Q[IPSI, IPSI] = p.ekf_gyro_sigma_rps ** 2 * t_imu * lag
-    Q[IW, IW] = p.ekf_gyro_sigma_rps ** 2
-    Q[IV, IV] = rv
-    slow_state_noise(Q, p, lag, vy_var)
-    P = F.dot(P).dot(F.T)  # ndarray.dot: the same BLAS call as @, half its overhead
-    P += Q
-    A = P + P.T
-    A *= 0.5
-    return A
+    rv = c[13] + (c[14] * v) ** 2  # ekf_enc_sigma_mps^2 + (ekf_enc_slip_frac v)^2 (libm's pow)
+    return _close(F.dot(P).dot(F.T), float(lag), rv, float(vy_var), c)  # ndarray.dot: @'s BLAS call, half its overhead
+
+
+# The predictor's noise added to F P F^T and the sum symmetrised, in one kernel: the numpy
+# form (np.zeros, nine entries, P += Q, P + P.T, *= 0.5) cost 5-6 us of output_covariance's
+# 12.4 us, once a tick; the whole is now 5.4 us (timeit, this 2-core box). The same
+# operations, entry by entry, as P += Q; A = P + P.T; A *= 0.5 with Q diagonal: the same
+# numbers to the bit (tests/test_ekf_speed_equivalence.py).
+@njit(cache=True, inline="always")
+def _out_noise(lag, rv, vy_var, c):
+    """The diagonal of the output predictor's noise over lag (c: noise_constants)."""
+    q = np.zeros(NX)
+    q[IX] = q[IY] = c[0] * lag + rv * c[12] * lag
+    q[IPSI] = c[10] * c[11] * lag
+    q[IW] = c[10]
+    q[IV] = rv
+    q[IB], q[IVY], q[IS], q[IYB] = slow_noise(lag, vy_var, c)
+    return q
+
+
+@njit(cache=True)
+def _close(A, lag, rv, vy_var, c):
+    """sym(A + Q) with Q the output predictor's noise over lag."""
+    q = _out_noise(lag, rv, vy_var, c)
+    out = np.empty((NX, NX))
+    for i in range(NX):
+        for j in range(NX):
+            a = A[i, j] + (q[i] if i == j else 0.0)
+            b = A[j, i] + (q[j] if i == j else 0.0)
+            out[i, j] = (a + b) * 0.5
+    return out
+
+
+if not HAVE_NUMBA:  # the numpy form (estimator/jit.py)
+    def _close(A, lag, rv, vy_var, c):  # noqa: F811
+        A += np.diag(_out_noise(lag, rv, vy_var, c))
+        P = A + A.T
+        P *= 0.5
+        return P

@@ -46,8 +46,8 @@ import math
 from typing import Any
 
 import numpy as np
-from numba import njit
 
+from estimator.jit import njit
 from estimator.sideslip import SideslipModel, grad_of, vy_of
 
 NX = 9
@@ -181,23 +181,54 @@ def vy_variance(p: Any, w: float) -> float:
     return p.ekf_vy_sigma_mps ** 2 + (p.ekf_vy_s0_sigma_m * w) ** 2
 
 
+# The noise kernels take the parameters as one tuple of squares and time constants
+# (``noise_constants``, computed once per Params: the Params a filter runs on do not change);
+# the powers of dt stay Python's (libm's pow) and go in as values. The same operations in
+# the same order as the Python forms they replace (tests/test_ekf_speed_equivalence.py).
+# Measured (timeit, this 2-core box): process_noise 2.4 -> 1.5 us, 1.3 calls a tick.
+_NOISE_MEMO: list = [None, None]  # (Params, its constants): one slot, a run has one Params
+
+
+def noise_constants(p: Any) -> tuple[float, ...]:
+    """(q_pos^2, q_psi^2, q_yaw_acc^2, q_accel^2, q_gyro_bias^2, vy_tau, slip_sigma^2,
+    slip_tau, yaw_bias_sigma^2, yaw_bias_tau, gyro_sigma^2, 1 / imu_rate, 1 / enc_rate,
+    enc_sigma^2, enc_slip_frac) of p."""
+    if _NOISE_MEMO[0] is not p:
+        _NOISE_MEMO[1] = (p.ekf_q_pos_mps ** 2, p.ekf_q_psi_rad_rts ** 2, p.ekf_q_yaw_acc_rps2 ** 2,
+                          p.ekf_q_accel_mps2 ** 2, p.ekf_q_gyro_bias_rps_rts ** 2, float(p.ekf_vy_tau_s),
+                          p.ekf_slip_sigma ** 2, float(p.ekf_slip_tau_s), p.ekf_yaw_bias_sigma_rad ** 2,
+                          float(p.ekf_yaw_bias_tau_s), p.ekf_gyro_sigma_rps ** 2, 1.0 / p.imu_rate_hz,
+                          1.0 / p.enc_rate_hz, p.ekf_enc_sigma_mps ** 2, float(p.ekf_enc_slip_frac))
+        _NOISE_MEMO[0] = p
+    return _NOISE_MEMO[1]
+
+
+@njit(cache=True, inline="always")
+def slow_noise(dt, vy_var, c):
+    """The noise over dt of the states the filter and the output predictor propagate alike:
+    the gyro bias random walk and the Gauss-Markov vy, slip and b_yaw (c: noise_constants)."""
+    return (c[4] * dt, vy_var * (1.0 - math.exp(-2.0 * dt / c[5])), c[6] * (1.0 - math.exp(-2.0 * dt / c[7])),
+            c[8] * (1.0 - math.exp(-2.0 * dt / c[9])))
+
+
 def slow_state_noise(Q: np.ndarray, p: Any, dt: float, vy_var: float) -> None:
     """Set in Q the noise over dt of the states the filter and the output predictor
-    propagate alike: the gyro bias random walk and the Gauss-Markov vy, slip and b_yaw."""
-    Q[IB, IB] = p.ekf_q_gyro_bias_rps_rts ** 2 * dt
-    Q[IVY, IVY] = vy_var * (1.0 - math.exp(-2.0 * dt / p.ekf_vy_tau_s))
-    Q[IS, IS] = p.ekf_slip_sigma ** 2 * (1.0 - math.exp(-2.0 * dt / p.ekf_slip_tau_s))
-    Q[IYB, IYB] = p.ekf_yaw_bias_sigma_rad ** 2 * (1.0 - math.exp(-2.0 * dt / p.ekf_yaw_bias_tau_s))
+    propagate alike (``slow_noise``)."""
+    Q[IB, IB], Q[IVY, IVY], Q[IS, IS], Q[IYB, IYB] = slow_noise.py_func(dt, vy_var, noise_constants(p))
+
+
+@njit(cache=True)
+def _process_noise(dt, dt2, dt3, vy_var, c):
+    Q = np.zeros((NX, NX))
+    Q[IX, IX] = Q[IY, IY] = c[0] * dt
+    Q[IPSI, IPSI] = c[2] * dt3 / 3.0 + c[1] * dt
+    Q[IPSI, IW] = Q[IW, IPSI] = c[2] * dt2 / 2.0
+    Q[IW, IW] = c[2] * dt
+    Q[IV, IV] = c[3] * dt
+    Q[IB, IB], Q[IVY, IVY], Q[IS, IS], Q[IYB, IYB] = slow_noise(dt, vy_var, c)
+    return Q
 
 
 def process_noise(p: Any, dt: float, vy_var: float) -> np.ndarray:
     """Q over one prediction step of dt; vy_var from ``vy_variance``."""
-    qw2 = p.ekf_q_yaw_acc_rps2 ** 2
-    Q = np.zeros((NX, NX))
-    Q[IX, IX] = Q[IY, IY] = p.ekf_q_pos_mps ** 2 * dt
-    Q[IPSI, IPSI] = qw2 * dt ** 3 / 3.0 + p.ekf_q_psi_rad_rts ** 2 * dt
-    Q[IPSI, IW] = Q[IW, IPSI] = qw2 * dt ** 2 / 2.0
-    Q[IW, IW] = qw2 * dt
-    Q[IV, IV] = p.ekf_q_accel_mps2 ** 2 * dt
-    slow_state_noise(Q, p, dt, vy_var)
-    return Q
+    return _process_noise(float(dt), float(dt ** 2), float(dt ** 3), float(vy_var), noise_constants(p))
