@@ -31,7 +31,7 @@ from estimator.aid_sources.uwb import UwbAiding, h_uwb_vel, jacobian_uwb_vel  # 
 from estimator.filter import UnicycleEKF
 from estimator.horizon import DelayBuffer
 from estimator.monitors import GyroCheck, GyroFailCheck, OdometryCheck, health
-from estimator.output import carry_state, output_covariance
+from estimator.output import carry_kernel, output_covariance, record_row
 from estimator.params import resolve
 from common.angles import wrap_pi
 from estimator.process import (IB, IPSI, IS, IV, IVY, IW, IX, IY, IYB, NX, f_state,  # noqa: F401
@@ -67,6 +67,7 @@ class Estimator:
         self.p = p = resolve(params_like, **overrides)
         self.ss = SideslipModel(p, p.ekf_vy_model_gain)  # keeps its pressure across resets
         self.ekf = UnicycleEKF(p.ekf_vy_tau_s, p.ekf_slip_tau_s, self.ss, p.ekf_yaw_bias_tau_s)
+        self._slip_mean, self._gyro_gate = float(p.ekf_slip_mean), float(p.ekf_gyro_out_gate_rps)  # the kernel's types
         self.reset(initial if initial is not None else (0.0, 0.0, 0.0), t_s)
 
     # --- state management ----------------------------------------------------------------
@@ -165,7 +166,7 @@ class Estimator:
             self.stats["late"] += 1
             self._fuse(m)
             return
-        if self._buf.push(t, m):
+        if self._buf.push(t, m, *record_row(m, self.enc)):
             self.stats["dropped_overflow"] += 1
 
     # --- fusion --------------------------------------------------------------------------
@@ -222,8 +223,8 @@ class Estimator:
         x, p = self.ekf.x, self.p
         t_end = self.t_now
         gyro_in = not self.gyro_fail.failed
-        X, Y, psi, v, w, vy = carry_state(x, self.t_h, t_end, self._buf.items, self.ss, self.enc,
-                                          p.ekf_slip_mean, gyro_in, p.ekf_gyro_out_gate_rps)
+        X, Y, psi, v, w, vy = carry_kernel(x, self.t_h, t_end, self._buf.rows(), self.ss.k, self._slip_mean,
+                                           self.enc.slip_sin, gyro_in, self._gyro_gate)
         lag = t_end - self.t_h
         if lag > 0.0:
             self._out_P = output_covariance(p, x, self.ekf.P, self.ss, self.enc.track_ratio(x), lag,

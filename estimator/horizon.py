@@ -13,23 +13,46 @@ import bisect
 import itertools
 from typing import Any
 
+import numpy as np
+
 
 class DelayBuffer:
-    """Records ordered by time stamp, ties in arrival order. ``items``: (t_s, seq, record)."""
+    """Records ordered by time stamp, ties in arrival order. ``items``: (t_s, seq, record);
+    ``rows()``: the same records as rows (t_s, kind, value) in the same order, for the output
+    predictor's kernel (estimator/output.py record_row: what a push passes as kind, value).
+
+    The rows live in one array with room for twice the buffer, the live ones from ``_lo``:
+    taking the due records moves ``_lo`` on, a push writes one row (and moves the later ones
+    down one, for a record older than the newest), and the live rows are moved back to the
+    start once they reach the end."""
 
     def __init__(self, maxlen: int) -> None:
         self.maxlen = maxlen
         self.items: list[tuple[float, int, Any]] = []
         self._seq = itertools.count()
+        self._rows = np.zeros((2 * maxlen + 2, 3))
+        self._lo = 0
 
     def __len__(self) -> int:
         return len(self.items)
 
-    def push(self, t: float, m: Any) -> bool:
+    def push(self, t: float, m: Any, kind: float = 0.0, value: float = 0.0) -> bool:
         """Insert m stamped t. Returns True when that pushed the oldest record out."""
-        bisect.insort(self.items, (t, next(self._seq), m))
-        if len(self.items) > self.maxlen:
-            self.items.pop(0)
+        items, rows, lo = self.items, self._rows, self._lo
+        rec = (t, next(self._seq), m)
+        i = bisect.bisect_right(items, rec)  # bisect.insort's place
+        items.insert(i, rec)
+        n = len(items)
+        if lo + n > len(rows):
+            rows[:n - 1] = rows[lo:lo + n - 1]
+            lo = self._lo = 0
+        j = lo + i
+        if i < n - 1:
+            rows[j + 1:lo + n] = rows[j:lo + n - 1]
+        rows[j] = (t, kind, value)
+        if n > self.maxlen:
+            items.pop(0)
+            self._lo = lo + 1
             return True
         return False
 
@@ -42,4 +65,9 @@ class DelayBuffer:
         due = items[:i]
         if i:
             del items[:i]
+            self._lo += i
         return due
+
+    def rows(self) -> np.ndarray:
+        """The records' rows (t_s, kind, value), a view: valid until the next push or take."""
+        return self._rows[self._lo:self._lo + len(self.items)]

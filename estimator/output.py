@@ -25,7 +25,23 @@ from estimator.aid_sources.encoders import EncoderAiding
 from estimator.jit import HAVE_NUMBA, njit
 from estimator.process import (IB, IPSI, IS, IV, IVY, IW, IX, IY, IYB, NX, advance_pose, noise_constants,
                                output_jacobian, predict_state, process_noise, slow_noise)
-from estimator.sideslip import SideslipModel
+from estimator.sideslip import SideslipModel, vy_of
+
+
+# Kinds of the buffered records in the rows (t_s, kind, value) the kernel reads (``record_row``).
+IMU_ROW, ENC_ROW = 1.0, 2.0
+
+
+def record_row(m: Any, enc: EncoderAiding) -> tuple[float, float]:
+    """(kind, value) of a buffered record in its row for ``carry_kernel``: a gyro sample
+    (IMU_ROW, its yaw rate), an encoder sample (ENC_ROW, the track speed it reports), any
+    other (0, 0): its time stamp still splits the integration."""
+    kind = type(m)
+    if kind is ImuMeasurement:
+        return IMU_ROW, m.yaw_rate_rps
+    if kind is EncoderMeasurement:
+        return ENC_ROW, enc.speed(m)
+    return 0.0, 0.0
 
 
 def carry_state(x: np.ndarray, t_h: float, t_end: float, records: Iterable[tuple[float, int, Any]],
@@ -33,47 +49,56 @@ def carry_state(x: np.ndarray, t_h: float, t_end: float, records: Iterable[tuple
                 use_gyro: bool = True,
                 gyro_gate: float = math.inf) -> tuple[float, float, float, float, float, float]:
     """(X, Y, psi, v, w, vy) at t_end from the horizon state x at t_h, integrated through the
-    buffered records (time-ordered) up to t_end. use_gyro False (the gyro is out): the yaw
-    rate stays the filter's; so it does for a gyro sample further than gyro_gate from the
-    filter's yaw rate (a gyro failing: the gross check needs a few samples to say so, and the
-    output must not turn by them meanwhile).
+    buffered records (t_s, seq, record), time-ordered, up to t_end: ``carry_kernel`` on
+    their rows (the Estimator hands it the rows its buffer keeps, estimator/horizon.py)."""
+    rows = np.array([(t, *record_row(m, enc)) for t, _, m in records], dtype=float).reshape(-1, 3)
+    return carry_kernel(x, float(t_h), float(t_end), rows, ss.k, float(slip_mean), float(enc.slip_sin),
+                        bool(use_gyro), float(gyro_gate))
 
-    The loop runs over the ~20 buffered records of every tick: process.advance_pose is
-    written out in it, the lookups bound once, and the lateral speed evaluated only when the
-    pose is advanced (records sharing a time stamp changed v or w: one sideslip evaluation
-    instead of one per record; psi does not change between them, so the same numbers)."""
-    X, Y, psi, v, w, b, dvy = x[:IS].tolist()
+
+# The loop over the ~16-20 buffered records of every tick, jitted: in Python it took 9.7 us a
+# tick (timeit, 16 records; 14 us in the closed loop), now 1.8 us on the rows the buffer
+# keeps (a push and take 0.5 -> 1.2 us for writing them, 2.5 pushes a tick). The same
+# operations in the same order as the Python loop it replaces (to the bit:
+# tests/test_ekf_speed_equivalence.py, and replays of recorded runs).
+@njit(cache=True)
+def carry_kernel(x, t_h, t_end, rows, ss_k, slip_mean, slip_sin, use_gyro, gyro_gate):
+    """``carry_state`` on rows (t_s, kind, value) (``record_row``). use_gyro False (the gyro
+    is out): the yaw rate stays the filter's; so it does for a gyro sample further than
+    gyro_gate from the filter's yaw rate (a gyro failing: the gross check needs a few
+    samples to say so, and the output must not turn by them meanwhile). The lateral speed is
+    evaluated only when the pose is advanced (records sharing a time stamp changed v or w:
+    one sideslip evaluation instead of one per record; psi does not change between them)."""
+    X, Y, psi, v, w, b, dvy = x[IX], x[IY], x[IPSI], x[IV], x[IW], x[IB], x[IVY]
     w_h = w
-    slip = 1.0 + slip_mean + float(x[IS])
+    slip = 1.0 + slip_mean + x[IS]
     t = t_h
-    ss_vy, speed, slip_sin = ss.vy, enc.speed, enc.slip_sin
-    cos, sin = math.cos, math.sin
-    vy = dvy + ss_vy(psi, v, w)
+    vy = dvy + vy_of(ss_k, psi, v, w)
     stale = False  # v or w changed since vy was evaluated
-    for t_m, _, m in records:
+    for r in range(rows.shape[0]):
+        t_m = rows[r, 0]
         if t_m > t_end:
             break
         dt = t_m - t
-        if dt > 0.0:  # advance_pose
+        if dt > 0.0:
             if stale:
-                vy = dvy + ss_vy(psi, v, w)
+                vy = dvy + vy_of(ss_k, psi, v, w)
                 stale = False
-            pm = psi + 0.5 * w * dt
-            c, s = cos(pm), sin(pm)
-            X, Y, psi = X + (v * c - vy * s) * dt, Y + (v * s + vy * c) * dt, psi + w * dt
+            X, Y, psi = advance_pose(X, Y, psi, v, vy, w, dt)
             t = t_m
-        kind = type(m)
-        if kind is ImuMeasurement:
-            if not use_gyro or abs(m.yaw_rate_rps - b - w_h) > gyro_gate:
+        kind = rows[r, 1]
+        if kind == IMU_ROW:
+            rate = rows[r, 2]
+            if not use_gyro or abs(rate - b - w_h) > gyro_gate:
                 continue
-            w = m.yaw_rate_rps - b
-        elif kind is EncoderMeasurement:
-            v = speed(m) / (slip + slip_sin * sin(psi))
+            w = rate - b
+        elif kind == ENC_ROW:
+            v = rows[r, 2] / (slip + slip_sin * math.sin(psi))
         else:
             continue
         stale = True
     if stale:
-        vy = dvy + ss_vy(psi, v, w)
+        vy = dvy + vy_of(ss_k, psi, v, w)
     dt = t_end - t
     if dt > 0.0:
         X, Y, psi = advance_pose(X, Y, psi, v, vy, w, dt)

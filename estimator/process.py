@@ -55,8 +55,8 @@ IX, IY, IPSI, IV, IW, IB, IVY, IS, IYB = range(NX)
 _TWO_PI = 2.0 * math.pi
 
 
-def advance_pose(X: float, Y: float, psi: float, v: float, vy: float, w: float,
-                 dt: float) -> tuple[float, float, float]:
+@njit(cache=True, inline="always")
+def advance_pose(X, Y, psi, v, vy, w, dt):
     """The pose moved by (v, vy, w) over dt at the mid-step heading."""
     pm = psi + 0.5 * w * dt
     c, s = math.cos(pm), math.sin(pm)

@@ -29,12 +29,16 @@ class SideslipModel:
         self.lim = 0.5 * p.l
         self.glim = gain * self.lim  # the clamp on s0 (vy is evaluated ~20 times a tick)
         self.c = 0.0  # gain l / (2 mu_t F_N); 0 = off
-        self.k = (self.c, self.gcg, self.m, self.reg, self.glim)  # the constants, for the kernels
+        self._pack()
 
     def set_pressure(self, dp_pa: float) -> None:
         fn = dp_pa * self.ap - self.gsg
         self.c = self.gain * self.l / (2.0 * self.mu_t * fn) if fn > 0.0 and self.gain != 0.0 else 0.0
-        self.k = (self.c, self.gcg, self.m, self.reg, self.glim)
+        self._pack()
+
+    def _pack(self) -> None:
+        """k: the constants the functions below take (floats: one type for the kernels)."""
+        self.k = (float(self.c), float(self.gcg), float(self.m), float(self.reg), float(self.glim))
 
     def vy(self, psi: float, v: float, w: float) -> float:
         return _vy(self.k, psi, v, w)
