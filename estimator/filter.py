@@ -34,8 +34,7 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from common.angles import wrap_pi
-from estimator.kernels import scalar_close, scalar_gain
+from estimator.kernels import innovation_2x2, scalar_close, scalar_gain, vector_close
 from estimator.process import IPSI, NX, SS_OFF, predict_kernel
 from estimator.sideslip import SideslipModel
 
@@ -85,22 +84,12 @@ class UnicycleEKF(ExtendedKalmanFilter):
         """Fuse a 2-D measurement (Joseph form). Returns (accepted, Mahalanobis d^2)."""
         P = self.P
         pht = P.dot(H.T)
-        S = H.dot(pht) + R
-        a, b, c, d = S.ravel().tolist()
-        det = a * d - b * c
-        Si = np.array([[d, -b], [-c, a]]) / det
+        S, Si = innovation_2x2(H.dot(pht), R)
         d2 = float(innov.dot(Si).dot(innov))
         if d2 > gate:
             return False, d2
         K = pht.dot(Si)
         ikh = _E - K.dot(H)
-        A = ikh.dot(P).dot(ikh.T)
-        A += K.dot(R).dot(K.T)
-        P = A + A.T
-        P *= 0.5
-        self.P = P
-        x = self.x + K.dot(innov)
-        x[IPSI] = wrap_pi(x.item(IPSI))
-        self.x = x
+        self.P, self.x = vector_close(ikh.dot(P).dot(ikh.T), K.dot(R).dot(K.T), self.x, K.dot(innov), IPSI)
         self.y, self.S, self.SI, self.K = innov, S, Si, K
         return True, d2

@@ -10,10 +10,11 @@ neither contracts a * b + c into an FMA nor reorders), hence the same numbers to
 
 Why: in numpy each of those expressions is a call with its own temporary (~0.5-1 us on a
 9 x 9, whatever the size); the scalar update had ten of them. Measured (timeit, the same P
-and gyro row, this 2-core box): fuse_scalar 13.5 -> 7.1 us, 3.5 calls a 100 Hz tick.
+and gyro row, this 2-core box): fuse_scalar 13.5 -> 7.1 us, 3.5 calls a 100 Hz tick;
+fuse_vector (UWB position, 0.5 a tick) 16.3 -> 12.8 us.
 
 numba's disk cache (cache=True) keys each kernel on this file. Without numba (estimator/jit.py)
-the two are their numpy forms.
+the array loops are their numpy forms.
 """
 
 from __future__ import annotations
@@ -42,25 +43,48 @@ def scalar_gain(pht, h, s):
     return k, ikh
 
 
+@njit(**_JIT, inline="always")
+def _sym_step(A, x, dx, ipsi):
+    """P = (A + A^T) / 2 and x + dx with x[ipsi] wrapped to [-pi, pi) (numpy: ``P = A + A.T;
+    P *= 0.5``, ``x + dx``, common.angles.wrap_pi)."""
+    n = x.shape[0]
+    P = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            P[i, j] = (A[i, j] + A[j, i]) * 0.5
+    xo = x + dx
+    xo[ipsi] = (xo[ipsi] + math.pi) % _TWO_PI - math.pi
+    return P, xo
+
+
 @njit(**_JIT)
 def scalar_close(A, k, r, x, innov, ipsi):
-    """The scalar Joseph update's end from A = (I - k h) P (I - k h)^T: P = sym(A + r k k^T)
-    and x + k innov with x[ipsi] wrapped to [-pi, pi) (numpy: ``kk = k[:, None] * k; kk *=
-    r; A += kk; P = A + A.T; P *= 0.5``, ``x + k * innov``, common.angles.wrap_pi)."""
+    """The scalar Joseph update's end from A = (I - k h) P (I - k h)^T: sym(A + r k k^T) and
+    x + k innov (numpy: ``kk = k[:, None] * k; kk *= r; A += kk``, then ``_sym_step``)."""
     n = k.shape[0]
     for i in range(n):
         ki = k[i]
         for j in range(n):
             A[i, j] += ki * k[j] * r
-    P = np.empty((n, n))
-    for i in range(n):
-        for j in range(n):
-            P[i, j] = (A[i, j] + A[j, i]) * 0.5
-    xo = np.empty(n)
-    for i in range(n):
-        xo[i] = x[i] + k[i] * innov
-    xo[ipsi] = (xo[ipsi] + math.pi) % _TWO_PI - math.pi
-    return P, xo
+    return _sym_step(A, x, k * innov, ipsi)
+
+
+@njit(**_JIT)
+def vector_close(A, B, x, dx, ipsi):
+    """The 2-D Joseph update's end: sym(A + B), x + dx (numpy: ``A += B``, ``_sym_step``)."""
+    A += B
+    return _sym_step(A, x, dx, ipsi)
+
+
+@njit(**_JIT)
+def innovation_2x2(HPHt, R):
+    """S = H P H^T + R and its inverse in closed form, [[d, -b], [-c, a]] / det."""
+    S = HPHt + R
+    a, b, c, d = S[0, 0], S[0, 1], S[1, 0], S[1, 1]
+    det = a * d - b * c
+    Si = np.empty((2, 2))
+    Si[0, 0], Si[0, 1], Si[1, 0], Si[1, 1] = d / det, -b / det, -c / det, a / det
+    return S, Si
 
 
 if not HAVE_NUMBA:  # the numpy forms (as estimator/filter.py had them before the kernels)
@@ -70,12 +94,19 @@ if not HAVE_NUMBA:  # the numpy forms (as estimator/filter.py had them before th
         k = pht / s
         return k, _E - k[:, None] * h
 
+    def _sym_step(A, x, dx, ipsi):  # noqa: F811
+        P = A + A.T
+        P *= 0.5
+        x = x + dx
+        x[ipsi] = wrap_pi(x.item(ipsi))
+        return P, x
+
     def scalar_close(A, k, r, x, innov, ipsi):  # noqa: F811
         kk = k[:, None] * k
         kk *= r
         A += kk
-        P = A + A.T
-        P *= 0.5
-        x = x + k * innov
-        x[ipsi] = wrap_pi(x.item(ipsi))
-        return P, x
+        return _sym_step(A, x, k * innov, ipsi)
+
+    def vector_close(A, B, x, dx, ipsi):  # noqa: F811
+        A += B
+        return _sym_step(A, x, dx, ipsi)
