@@ -30,6 +30,7 @@ from estimator.aid_sources.pressure import PressureGauge
 from estimator.aid_sources.uwb import UwbAiding, h_uwb_vel, jacobian_uwb_vel  # noqa: F401
 from estimator.filter import UnicycleEKF
 from estimator.horizon import DelayBuffer
+from estimator.jit import HAVE_NUMBA
 from estimator.monitors import GyroCheck, GyroFailCheck, OdometryCheck, health
 from estimator.output import carry_kernel, output_covariance, record_row
 from estimator.params import resolve
@@ -69,6 +70,8 @@ class Estimator:
         self.ekf = UnicycleEKF(p.ekf_vy_tau_s, p.ekf_slip_tau_s, self.ss, p.ekf_yaw_bias_tau_s)
         self._slip_mean, self._gyro_gate = float(p.ekf_slip_mean), float(p.ekf_gyro_out_gate_rps)  # the kernel's types
         self.reset(initial if initial is not None else (0.0, 0.0, 0.0), t_s)
+        if not _WARM:
+            _warm_kernels()
 
     # --- state management ----------------------------------------------------------------
     def reset(self, state: Any, t_s: float | None = None) -> None:
@@ -247,3 +250,24 @@ class Estimator:
         if self._out is None:
             self._output()
         return self._out_P.copy()
+
+
+_WARM: list[bool] = []  # the kernels have run once in this process
+
+
+def _warm_kernels() -> None:
+    """Run the numba kernels once (estimator/jit.py), on a throwaway estimator, when the first
+    one is built: numba compiles a kernel on its first call (or loads it from its disk
+    cache), which would otherwise happen inside the first control tick (measured on this
+    2-core box, loaded: 4.5-6.2 s cold, 0.25 s from the cache)."""
+    _WARM.append(True)
+    if not HAVE_NUMBA:
+        return
+    e = Estimator(None, (0.0, 0.0, 0.0), ekf_delay_s=0.02)
+    e.update(PressureMeasurement(0.0, 3000.0))
+    for k in range(1, 6):  # the first records reach the horizon (fused) at the fourth
+        t = 0.01 * k
+        for m in (ImuMeasurement(t, 0.0, 0.0, 0.0, 9.81, 0.0), EncoderMeasurement(t, 1.0, 1.0), UwbMeasurement(t, 0.0, 0.0)):
+            e.update(m)
+        e.predict(t)
+        e.estimate()

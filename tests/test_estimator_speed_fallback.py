@@ -1,0 +1,50 @@
+"""The estimator without numba (estimator/jit.py): numba is an extra, not a base dependency,
+so a robot installed without it runs the kernels as their plain Python and numpy forms.
+Those must give the very numbers the jitted kernels give: the same runs (a gyro failing, a
+UWB outlier burst with position resets and late fixes) in a subprocess where numba cannot be
+imported and here, compared to the bit."""
+
+import hashlib
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from estimator.jit import HAVE_NUMBA
+from sitl.sensors import Fault
+from test_ekf import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+RUNS = (("circle", (Fault("gyro_bias_step", 2.0, value=10.0),), {}),
+        ("line", (Fault("uwb_outlier_burst", 1.0, 4.0, value=0.5),), {"ekf_delay_s": 0.05}))
+
+
+def digests() -> list[list]:
+    """Per run: a hash of every tick's error, health and horizon NEES, and of the final x, P;
+    the counts."""
+    out = []
+    for kind, faults, est in RUNS:
+        _, err, health, nees3, e = simulate(kind, seed=3, T=6.0, faults=faults, est=est)
+        h = hashlib.sha256()
+        for a in (err, health, nees3, e.ekf.x, e.ekf.P, e.covariance):
+            h.update(a.tobytes())
+        out.append([h.hexdigest(), e.stats])
+    return out
+
+
+@pytest.mark.process
+@pytest.mark.skipif(not HAVE_NUMBA, reason="compares the jitted kernels with their Python forms")
+def test_without_numba_the_same_numbers():
+    code = ("import json, sys; sys.modules['numba'] = None; "
+            f"sys.path[:0] = [{str(ROOT)!r}, {str(ROOT / 'tests')!r}]; "
+            "import estimator.jit as j; assert not j.HAVE_NUMBA; "
+            "import test_estimator_speed_fallback as t; print(json.dumps(t.digests()))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    plain = json.loads(done.stdout.strip().splitlines()[-1])
+    jitted = digests()
+    assert plain == json.loads(json.dumps(jitted))
+    stats = [s for _, s in jitted]
+    assert stats[0]["gyro_failures"] == 1 and stats[1]["uwb_resets"] >= 1 and stats[1]["late"] > 0
