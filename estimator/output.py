@@ -75,8 +75,9 @@ def carry_kernel(x, t_h, t_end, rows, ss_k, slip_mean, slip_sin, use_gyro, gyro_
     t = t_h
     vy = dvy + vy_of(ss_k, psi, v, w)
     stale = False  # v or w changed since vy was evaluated
-    for r in range(rows.shape[0]):
-        t_m = rows[r, 0]
+    for r in range(len(rows)):
+        row = rows[r]  # rows[r][k]: an array's in the kernel, a list's in plain Python (no numba)
+        t_m = row[0]
         if t_m > t_end:
             break
         dt = t_m - t
@@ -86,14 +87,14 @@ def carry_kernel(x, t_h, t_end, rows, ss_k, slip_mean, slip_sin, use_gyro, gyro_
                 stale = False
             X, Y, psi = advance_pose(X, Y, psi, v, vy, w, dt)
             t = t_m
-        kind = rows[r, 1]
+        kind = row[1]
         if kind == IMU_ROW:
-            rate = rows[r, 2]
+            rate = row[2]
             if not use_gyro or abs(rate - b - w_h) > gyro_gate:
                 continue
             w = rate - b
         elif kind == ENC_ROW:
-            v = rows[r, 2] / (slip + slip_sin * math.sin(psi))
+            v = row[2] / (slip + slip_sin * math.sin(psi))
         else:
             continue
         stale = True
@@ -161,3 +162,10 @@ if not HAVE_NUMBA:  # the numpy form (estimator/jit.py)
         P = A + A.T
         P *= 0.5
         return P
+
+
+if not HAVE_NUMBA:  # plain Python (estimator/jit.py): a list indexes faster than an array, its floats compute faster
+    _carry_rows = carry_kernel
+
+    def carry_kernel(x, t_h, t_end, rows, *rest):  # noqa: F811
+        return _carry_rows(x.tolist(), t_h, t_end, rows.tolist(), *rest)
