@@ -22,7 +22,10 @@ on a P after 2 s of fusion; filterpy's call with the same gate computed before i
   scalar IMU-yaw update        ours 19-21 us, filterpy 40-44 us (wrapped residual)
 (ours before the updates below were written with ndarray.dot and broadcast products, the
 same numbers to the bit: since then, timeit on the same P, scalar 20 -> 14 us, 2-D 27 -> 17
-us; replays of recorded runs show x, P and every estimate unchanged to the bit.)
+us; replays of recorded runs show x, P and every estimate unchanged to the bit. Then with
+their elementwise steps as numba kernels, estimator/kernels.py: scalar 14 -> 7-8 us, 2-D 16
+-> 13 us, ``bench_ekf.py --filterpy`` scalar 14.7 -> 8.0 us, filterpy's 45-47 us; x, P and
+every estimate of replayed closed-loop runs again unchanged to the bit.)
 There are three scalar updates per 100 Hz IMU sample and one per 50 Hz encoder sample:
 with every update routed through filterpy's (same gates), a replay of nine recorded runs
 (15 500 ticks, the paper scenarios among them) took 12.8 s against 10.5 s, and its
