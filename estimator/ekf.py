@@ -23,6 +23,7 @@ import numpy as np
 
 from common.messages import (EncoderMeasurement, Health, ImuMeasurement, PressureMeasurement,
                                 StateEstimate, UwbMeasurement)
+from estimator import blas
 from estimator.aid_sources.encoders import EncoderAiding
 from estimator.aid_sources.gravity import GravityHeading, heading_from_specific_force  # noqa: F401
 from estimator.aid_sources.imu import ImuAiding
@@ -263,6 +264,7 @@ def _warm_kernels() -> None:
     _WARM.append(True)
     if not HAVE_NUMBA:
         return
+    blas.check()  # numpy's BLAS inside the kernels, where it gives ndarray.dot's bits
     e = Estimator(None, (0.0, 0.0, 0.0), ekf_delay_s=0.02)
     e.update(PressureMeasurement(0.0, 3000.0))
     for k in range(1, 6):  # the first records reach the horizon (fused) at the fourth

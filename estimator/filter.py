@@ -37,11 +37,15 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
+from estimator import blas
 from estimator.kernels import innovation_2x2, scalar_close, scalar_gain, vector_close
 from estimator.process import IPSI, NX, SS_OFF, predict_kernel
 from estimator.sideslip import SideslipModel
 
 _E = np.eye(NX)
+_F64 = np.dtype(np.float64)
+if blas.LIBRARY is not None:
+    from estimator.kernels import fuse_scalar_blas, fuse_vector_blas
 
 
 class UnicycleEKF(ExtendedKalmanFilter):
@@ -73,6 +77,12 @@ class UnicycleEKF(ExtendedKalmanFilter):
     def fuse_scalar(self, h: np.ndarray, innov: float, r: float, gate: float) -> tuple[bool, float]:
         """Fuse one scalar measurement with row h, innovation z - h(x), variance r.
         Returns (accepted, normalised squared innovation)."""
+        if blas.AVAILABLE and self.P.dtype == _F64 and h.dtype == _F64:
+            done, d2, P, x = fuse_scalar_blas(self.P, self.x, h, innov, r, gate, IPSI)
+            if done >= 0:
+                if done:
+                    self.P, self.x = P, x
+                return done == 1, d2
         P = self.P
         pht = P.dot(h)
         s = float(h.dot(pht)) + r
@@ -85,6 +95,13 @@ class UnicycleEKF(ExtendedKalmanFilter):
 
     def fuse_vector(self, H: np.ndarray, innov: np.ndarray, R: np.ndarray, gate: float) -> tuple[bool, float]:
         """Fuse a 2-D measurement (Joseph form). Returns (accepted, Mahalanobis d^2)."""
+        if blas.AVAILABLE and self.P.dtype == _F64 and H.dtype == _F64 and innov.dtype == _F64 and R.dtype == _F64:
+            done, d2, P, x, S, Si, K = fuse_vector_blas(self.P, self.x, H, innov, R, gate, IPSI)
+            if done >= 0:
+                if done:
+                    self.P, self.x = P, x
+                    self.y, self.S, self.SI, self.K = innov, S, Si, K
+                return done == 1, d2
         P = self.P
         pht = P.dot(H.T)
         S, Si = innovation_2x2(H.dot(pht), R)

@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 from common.angles import wrap_pi
+from estimator.blas import LIBRARY
 from estimator.jit import HAVE_NUMBA, njit
 
 _JIT = {"cache": True}  # no fastmath: bit-identical to the numpy forms
@@ -110,3 +111,43 @@ if not HAVE_NUMBA:  # the numpy forms (as estimator/filter.py had them before th
     def vector_close(A, B, x, dx, ipsi):  # noqa: F811
         A += B
         return _sym_step(A, x, dx, ipsi)
+
+
+if LIBRARY is not None:  # the whole update in one call, numpy's BLAS inside (estimator/blas.py)
+    from estimator.blas import NO, TR, dot, gemm, gemv
+
+    @njit(**_JIT)
+    def fuse_scalar_blas(P, x, h, innov, r, gate, ipsi):
+        """UnicycleEKF.fuse_scalar as one call: (1 fused, 0 gated out, -1 not done: an array
+        not C-contiguous), d2, P, x."""
+        if not (P.flags.c_contiguous and h.flags.c_contiguous):
+            return -1, 0.0, P, x
+        pht = gemv(P, h, NO)
+        s = dot(h, pht) + r
+        d2 = innov * innov / s
+        if d2 > gate:
+            return 0, d2, P, x
+        k, ikh = scalar_gain(pht, h, s)
+        P, x = scalar_close(gemm(gemm(ikh, P, NO), ikh, TR), k, r, x, innov, ipsi)
+        return 1, d2, P, x
+
+    @njit(**_JIT)
+    def fuse_vector_blas(P, x, H, innov, R, gate, ipsi):
+        """UnicycleEKF.fuse_vector as one call: (1 fused, 0 gated out, -1 not done), d2, P, x,
+        S, S^-1, K."""
+        if not (P.flags.c_contiguous and H.flags.c_contiguous and innov.flags.c_contiguous
+                and R.flags.c_contiguous):
+            return -1, 0.0, P, x, R, R, R
+        pht = gemm(P, H, TR)
+        S, Si = innovation_2x2(gemm(H, pht, NO), R)
+        d2 = dot(gemv(Si, innov, TR), innov)
+        if d2 > gate:
+            return 0, d2, P, x, S, Si, pht
+        K = gemm(pht, Si, NO)
+        ikh = gemm(K, H, NO)
+        n = ikh.shape[0]
+        for i in range(n):
+            for j in range(n):
+                ikh[i, j] = (1.0 if i == j else 0.0) - ikh[i, j]
+        P, x = vector_close(gemm(gemm(ikh, P, NO), ikh, TR), gemm(gemm(K, R, NO), K, TR), x, gemv(K, innov, NO), ipsi)
+        return 1, d2, P, x, S, Si, K

@@ -21,11 +21,14 @@ from typing import Any, Iterable
 import numpy as np
 
 from common.messages import EncoderMeasurement, ImuMeasurement
+from estimator import blas
 from estimator.aid_sources.encoders import EncoderAiding
 from estimator.jit import HAVE_NUMBA, njit
-from estimator.process import (IB, IPSI, IS, IV, IVY, IW, IX, IY, IYB, NX, advance_pose, noise_constants,
-                               output_jacobian, predict_state, process_noise, slow_noise)
+from estimator.process import (IB, IPSI, IS, IV, IVY, IW, IX, IY, IYB, NX, SS_OFF, advance_pose, noise_constants,
+                               output_jacobian, output_jacobian_kernel, predict_state, process_noise, slow_noise)
 from estimator.sideslip import SideslipModel, vy_of
+
+_F64 = np.dtype(np.float64)
 
 
 # Kinds of the buffered records in the rows (t_s, kind, value) the kernel reads (``record_row``).
@@ -119,10 +122,13 @@ def output_covariance(p: Any, x: np.ndarray, P: np.ndarray, ss: SideslipModel, k
         F = predict_state(x, lag, p.ekf_vy_tau_s, p.ekf_slip_tau_s, ss, p.ekf_yaw_bias_tau_s, with_f=False)[1]
         P = F.dot(P).dot(F.T) + process_noise(p, lag, vy_var)
         return 0.5 * (P + P.T)
-    F = output_jacobian(x, lag, k, p.ekf_vy_tau_s, p.ekf_slip_tau_s, ss, p.ekf_yaw_bias_tau_s)
     c = noise_constants(p)
     v = x.item(IV)
     rv = c[13] + (c[14] * v) ** 2  # ekf_enc_sigma_mps^2 + (ekf_enc_slip_frac v)^2 (libm's pow)
+    if blas.AVAILABLE and P.dtype == _F64 and x.dtype == _F64 and P.flags.c_contiguous:
+        return _covariance_blas(x, P, float(lag), float(k), p.ekf_vy_tau_s, p.ekf_slip_tau_s, p.ekf_yaw_bias_tau_s,
+                                SS_OFF if ss is None else ss.k, ss is not None, rv, float(vy_var), c)
+    F = output_jacobian(x, lag, k, p.ekf_vy_tau_s, p.ekf_slip_tau_s, ss, p.ekf_yaw_bias_tau_s)
     return _close(F.dot(P).dot(F.T), float(lag), rv, float(vy_var), c)  # ndarray.dot: @'s BLAS call, half its overhead
 
 
@@ -163,6 +169,13 @@ if not HAVE_NUMBA:  # the numpy form (estimator/jit.py)
         P *= 0.5
         return P
 
+
+
+if blas.LIBRARY is not None:  # F, F P F^T and the close in one call, numpy's BLAS inside (estimator/blas.py)
+    @njit(cache=True)
+    def _covariance_blas(x, P, lag, k, vy_tau_s, slip_tau_s, yb_tau_s, ss_k, has_ss, rv, vy_var, c):
+        F = output_jacobian_kernel(x, lag, k, vy_tau_s, slip_tau_s, yb_tau_s, ss_k, has_ss)
+        return _close(blas.gemm(blas.gemm(F, P, blas.NO), F, blas.TR), lag, rv, vy_var, c)
 
 if not HAVE_NUMBA:  # plain Python (estimator/jit.py): a list indexes faster than an array, its floats compute faster
     _carry_rows = carry_kernel

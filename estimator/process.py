@@ -145,7 +145,7 @@ def predict_state(x: np.ndarray, dt: float, vy_tau_s: float = 10.0, slip_tau_s: 
 
 
 @njit(cache=True)
-def _output_jacobian(x, lag, k, vy_tau_s, slip_tau_s, yb_tau_s, ss_k, has_ss):
+def output_jacobian_kernel(x, lag, k, vy_tau_s, slip_tau_s, yb_tau_s, ss_k, has_ss):
     """``output_jacobian``'s kernel."""
     psi, v, w, vy = x[IPSI], x[IV], x[IW], x[IVY]
     if has_ss:
@@ -171,7 +171,7 @@ def output_jacobian(x: np.ndarray, lag: float, k: float, vy_tau_s: float, slip_t
     with the rates taken from the samples (w = gyro - b, v = encoders / (1 + slip)); the rows
     of w and v are the samples' dependence on b and slip. The same numbers as the filter's F
     (predict_state) edited entry by entry, in one pass."""
-    return _output_jacobian(x, float(lag), float(k), vy_tau_s, slip_tau_s, yb_tau_s,
+    return output_jacobian_kernel(x, float(lag), float(k), vy_tau_s, slip_tau_s, yb_tau_s,
                             SS_OFF if ss is None else ss.k, ss is not None)
 
 

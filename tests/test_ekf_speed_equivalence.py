@@ -15,6 +15,7 @@ import pytest
 from common.angles import wrap_pi
 from common.messages import EncoderMeasurement, ImuMeasurement, PressureMeasurement, UwbMeasurement
 from companion.params import Params
+from estimator import blas
 from estimator.ekf import Estimator
 from estimator.filter import UnicycleEKF
 from estimator.output import carry_state, output_covariance
@@ -25,6 +26,15 @@ from sitl.metrics import EstimatorMetrics
 from sitl.sensors import Fault, SensorSuite
 
 E = np.eye(NX)
+
+
+@pytest.fixture(params=[True, False], ids=["numpy's BLAS in the kernel", "ndarray.dot between kernels"])
+def path(request, monkeypatch):
+    """Each update and the output covariance on both of its paths (estimator/blas.py)."""
+    if request.param and not blas.check():
+        pytest.skip("numpy's BLAS is not reachable from numba here (estimator/blas.py)")
+    monkeypatch.setattr(blas, "AVAILABLE", request.param)
+    return request.param
 
 
 def ref_fuse_scalar(x, P, h, innov, r):
@@ -145,7 +155,7 @@ def sideslip(on: bool) -> SideslipModel:
 
 
 @pytest.mark.parametrize("kind", ["gyro", "yaw", "gravity", "encoder"])
-def test_fuse_scalar_is_the_written_out_joseph_update_to_the_bit(kind):
+def test_fuse_scalar_is_the_written_out_joseph_update_to_the_bit(kind, path):
     rng = np.random.default_rng(1)
     ekf = UnicycleEKF()
     for _ in range(200):
@@ -167,7 +177,7 @@ def test_fuse_scalar_is_the_written_out_joseph_update_to_the_bit(kind):
         assert np.array_equal(ekf.x, xr) and np.array_equal(ekf.P, Pr)
 
 
-def test_fuse_vector_is_the_written_out_joseph_update_to_the_bit():
+def test_fuse_vector_is_the_written_out_joseph_update_to_the_bit(path):
     rng = np.random.default_rng(2)
     ekf = UnicycleEKF()
     for k in range(200):
@@ -183,7 +193,7 @@ def test_fuse_vector_is_the_written_out_joseph_update_to_the_bit():
 
 
 @pytest.mark.parametrize("ss_on", [False, True])
-def test_predict_and_output_covariance_to_the_bit(ss_on):
+def test_predict_and_output_covariance_to_the_bit(ss_on, path):
     rng = np.random.default_rng(3)
     p, ss = Params(), sideslip(ss_on)
     for _ in range(200):
