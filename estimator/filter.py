@@ -24,8 +24,8 @@ on a P after 2 s of fusion; filterpy's call with the same gate computed before i
 same numbers to the bit: since then, timeit on the same P, scalar 20 -> 14 us, 2-D 27 -> 17
 us; replays of recorded runs show x, P and every estimate unchanged to the bit. Then with
 their elementwise steps as numba kernels, estimator/kernels.py: scalar 14 -> 7-8 us, 2-D 16
--> 13 us, ``bench_ekf.py --filterpy`` scalar 14.7 -> 8.0 us, filterpy's 45-47 us; x, P and
-every estimate of replayed closed-loop runs again unchanged to the bit.)
+-> 13 us; then each update one call with numpy's BLAS inside, estimator/blas.py: scalar 3.0
+us, 2-D 6.9 us; x, P and every estimate of replayed closed-loop runs unchanged to the bit.)
 There are three scalar updates per 100 Hz IMU sample and one per 50 Hz encoder sample:
 with every update routed through filterpy's (same gates), a replay of nine recorded runs
 (15 500 ticks, the paper scenarios among them) took 12.8 s against 10.5 s, and its
@@ -71,9 +71,11 @@ class UnicycleEKF(ExtendedKalmanFilter):
     # The updates below are the same operations as written out with ``@`` and np.outer, in
     # the same order (bit for bit: tests/test_ekf_speed_equivalence.py), with ndarray.dot for
     # ``@`` (numpy 2's matmul costs ~1.4 us a call on these 9x9 / 9 arrays, dot ~0.7 us: the
-    # same BLAS call). The scalar update's elementwise steps between its products are two
-    # jitted kernels (estimator/kernels.py): timeit, the same P and gyro row, 13.5 -> 7.1 us
-    # (the numpy forms before: 20 -> 14 us against ``@`` / np.outer); 3.5 calls a tick.
+    # same BLAS call). Each update is one jitted call with numpy's BLAS inside where that is
+    # available (estimator/blas.py), else its elementwise steps are kernels between the
+    # ndarray.dot products (estimator/kernels.py): timeit, the same P and gyro row, 13.5 ->
+    # 7.1 -> 3.0 us (the numpy forms before: 20 -> 14 us against ``@`` / np.outer); 3.5 calls
+    # a tick.
     def fuse_scalar(self, h: np.ndarray, innov: float, r: float, gate: float) -> tuple[bool, float]:
         """Fuse one scalar measurement with row h, innovation z - h(x), variance r.
         Returns (accepted, normalised squared innovation)."""

@@ -1,17 +1,22 @@
-"""The filter's elementwise arithmetic, jitted (numba): the steps of the measurement updates
-(estimator/filter.py) between their matrix products.
+"""The filter's measurement updates, jitted (numba).
 
-The matrix products stay numpy's (``ndarray.dot``, BLAS): their rounding is the BLAS
-kernel's (FMA, its order of summation, chosen by the CPU at run time), which a loop here
-could match on one machine only. What is here is elementwise: each entry the same IEEE
-operations in the same order as the numpy expression it replaces (no fastmath, so LLVM
+The matrix products are numpy's BLAS either way: their rounding is the BLAS kernel's (FMA,
+its order of summation, chosen by the CPU at run time), which a loop of our own could match
+on one machine only. ``fuse_scalar_blas`` and ``fuse_vector_blas`` make the whole update one
+call, with the very cblas calls ndarray.dot makes (estimator/blas.py); where that is not
+available the filter calls ndarray.dot between the kernels ``scalar_gain``, ``scalar_close``,
+``innovation_2x2`` and ``vector_close``. Those are elementwise: each entry the same IEEE
+operations in the same order as the numpy expression they replace (no fastmath, so LLVM
 neither contracts a * b + c into an FMA nor reorders), hence the same numbers to the bit
-(tests/test_ekf_speed_equivalence.py; replays of recorded closed-loop runs unchanged).
+(tests/test_ekf_speed_equivalence.py on both paths; replays of recorded closed-loop runs
+unchanged).
 
 Why: in numpy each of those expressions is a call with its own temporary (~0.5-1 us on a
-9 x 9, whatever the size); the scalar update had ten of them. Measured (timeit, the same P
-and gyro row, this 2-core box): fuse_scalar 13.5 -> 7.1 us, 3.5 calls a 100 Hz tick;
-fuse_vector (UWB position, 0.5 a tick) 16.3 -> 12.8 us.
+9 x 9, whatever the size); the scalar update had ten of them, and each product's call from
+Python costs about as much again as its arithmetic. Measured (timeit, the same P and gyro
+row, this 2-core box): fuse_scalar 13.5 us (numpy) -> 7.1 us (kernels between ndarray.dot)
+-> 3.0 us (one call), 3.5 calls a 100 Hz tick; fuse_vector (UWB position, 0.5 a tick)
+16.3 -> 12.8 -> 6.9 us.
 
 numba's disk cache (cache=True) keys each kernel on this file. Without numba (estimator/jit.py)
 the array loops are their numpy forms.
