@@ -237,9 +237,9 @@ class Estimator:
             self._out_P = self.ekf.P.copy()
         P = self._out_P
         h, _ = self.health()
-        self._out = StateEstimate(t_end, X, Y, wrap_pi(psi), v, w, h,
-                                  math.sqrt(0.5 * (P[IX, IX] + P[IY, IY])), math.sqrt(P[IPSI, IPSI]),
-                                  vy, float(x[IS]), float(x[IVY]))
+        self._out = StateEstimate(t_end, X, Y, wrap_pi(psi), v, w, h,  # .item: the same values as floats
+                                  math.sqrt(0.5 * (P.item(IX, IX) + P.item(IY, IY))), math.sqrt(P.item(IPSI, IPSI)),
+                                  vy, x.item(IS), x.item(IVY))
 
     def estimate(self) -> StateEstimate:
         if self._out is None:

@@ -285,11 +285,14 @@ def health(p: Any, t: float, P: np.ndarray, last: Iterable[tuple[str, float, flo
     """The verdict at horizon time t from the filter's P, each source's (name, time of its
     latest fused sample, timeout), the monitors' flags and the sensors they found plainly
     wrong (``failed``: 'gyro', 'position')."""
-    if max(P[IX, IX], P[IY, IY]) > p.ekf_fail_pos_sigma_m ** 2 or P[IPSI, IPSI] > p.ekf_fail_psi_sigma_rad ** 2:
+    # P.item: the same values as Python floats; a list, not a generator: Estimator.health 2.1
+    # -> 1.8 us (timeit), once a tick
+    if (max(P.item(IX, IX), P.item(IY, IY)) > p.ekf_fail_pos_sigma_m ** 2
+            or P.item(IPSI, IPSI) > p.ekf_fail_psi_sigma_rad ** 2):
         return Health.FAILED, ("covariance",) + tuple(failed)
     if failed:
         return Health.FAILED, tuple(failed)
-    why = tuple(k for k, t_last, tmo in last if t - t_last > tmo)
+    why = tuple([k for k, t_last, tmo in last if t - t_last > tmo])
     if heading_nis > p.ekf_nis_warn:
         why += ("heading",)
     if gyro_fault:

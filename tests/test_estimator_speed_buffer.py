@@ -2,6 +2,11 @@
 instead of the records: always the records' own rows, in the records' order, through
 out-of-order pushes, overflow, takes and the moves back to the start of the array."""
 
+import bisect
+import itertools
+import math
+import random
+
 import numpy as np
 import pytest
 
@@ -26,3 +31,21 @@ def test_rows_follow_the_records(maxlen):
         assert np.array_equal(b.rows(), want)
         assert len(b) <= maxlen and b.items == sorted(b.items, key=lambda r: (r[0], r[1]))
     assert maxlen == 400 or dropped > 0  # overflow exercised where the buffer is short
+
+
+def test_records_in_bisect_insort_order_even_with_nan_and_inf_stamps():
+    """The order the buffer had before it kept rows: bisect.insort on (t_s, arrival), the
+    oldest dropped beyond maxlen; a NaN stamp (which sorts nowhere) included."""
+    rnd = random.Random(1)
+    for _ in range(100):
+        b, ref, seq = DelayBuffer(50), [], itertools.count()
+        for k in range(300):
+            t = round(rnd.uniform(0.0, 3.0), 2)
+            if rnd.random() < 0.05:
+                t = rnd.choice([math.nan, math.inf, t])
+            b.push(t, k)
+            bisect.insort(ref, (t, next(seq), k))
+            if len(ref) > 50:
+                ref.pop(0)
+            assert [r[2] for r in b.items] == [r[2] for r in ref]
+            assert np.array_equal(b.rows()[:, 0], np.array([r[0] for r in ref]), equal_nan=True)

@@ -30,6 +30,8 @@ class EncoderAiding:
         self.slip_sin = p.ekf_slip_sin * math.cos(math.radians(p.gamma_deg))
         self._k_speed = p.ekf_enc_scale * p.r * 0.5  # the same product, evaluated once
         self._ratio0 = 1.0 + p.ekf_slip_mean
+        self._r0 = (p.ekf_enc_scale * p.ekf_enc_sigma_mps) ** 2  # the noise's constant part
+        self._h = np.zeros(NX)
 
     def speed(self, m: EncoderMeasurement) -> float:
         """The track speed the encoders report (calibrated by ekf_enc_scale)."""
@@ -45,9 +47,8 @@ class EncoderAiding:
         z = self.speed(m)
         x = ekf.x
         k, v = self.track_ratio(x), x.item(IV)
-        h = np.zeros(NX)
+        h = self._h  # the row's other entries stay 0; fuse_scalar keeps no reference to it (saves np.zeros)
         h[IV], h[IS] = k, v
         h[IPSI] = v * self.slip_sin * math.cos(x.item(IPSI))
-        r = (p.ekf_enc_scale * p.ekf_enc_sigma_mps) ** 2 + (p.ekf_enc_slip_frac * z) ** 2
-        ekf.fuse_scalar(h, z - k * v, r, math.inf)
+        ekf.fuse_scalar(h, z - k * v, self._r0 + (p.ekf_enc_slip_frac * z) ** 2, math.inf)
         self.stats["enc_fused"] += 1
