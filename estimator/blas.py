@@ -22,6 +22,7 @@ The helpers take C-contiguous float64 arrays (the callers check) and return a ne
 
 from __future__ import annotations
 
+import ctypes
 import glob
 import os
 import sys
@@ -32,6 +33,7 @@ from estimator.jit import HAVE_NUMBA, njit
 
 AVAILABLE = False  # set by check()
 _ROW, NO, TR = 101, 111, 112  # CblasRowMajor, CblasNoTrans, CblasTrans
+_SYMBOLS = ("scipy_cblas_dgemm64_", "scipy_cblas_dgemv64_", "scipy_cblas_ddot64_")
 
 
 def _library() -> str | None:
@@ -45,7 +47,13 @@ def _library() -> str | None:
     if blas.get("name") != "scipy-openblas" or "USE64BITINT" not in str(blas.get("openblas configuration", "")):
         return None
     found = glob.glob(os.path.join(os.path.dirname(np.__file__), os.pardir, "numpy.libs", "libscipy_openblas64_*.so"))
-    return found[0] if len(found) == 1 else None
+    if len(found) != 1:
+        return None
+    try:
+        lib = ctypes.CDLL(found[0])
+    except OSError:
+        return None
+    return found[0] if all(hasattr(lib, name) for name in _SYMBOLS) else None
 
 
 LIBRARY = _library()
@@ -56,10 +64,10 @@ if LIBRARY is not None:
 
     llvm.load_library_permanently(LIBRARY)
     _i, _e, _f, _p = types.int64, types.int32, types.float64, types.voidptr
-    _dgemm = types.ExternalFunction("scipy_cblas_dgemm64_",
+    _dgemm = types.ExternalFunction(_SYMBOLS[0],
                                     types.void(_e, _e, _e, _i, _i, _i, _f, _p, _i, _p, _i, _f, _p, _i))
-    _dgemv = types.ExternalFunction("scipy_cblas_dgemv64_", types.void(_e, _e, _i, _i, _f, _p, _i, _p, _i, _f, _p, _i))
-    _ddot = types.ExternalFunction("scipy_cblas_ddot64_", types.float64(_i, _p, _i, _p, _i))
+    _dgemv = types.ExternalFunction(_SYMBOLS[1], types.void(_e, _e, _i, _i, _f, _p, _i, _p, _i, _f, _p, _i))
+    _ddot = types.ExternalFunction(_SYMBOLS[2], types.float64(_i, _p, _i, _p, _i))
 
     @njit(cache=True, inline="always")
     def gemm(A, B, trans_b):
@@ -85,16 +93,17 @@ if LIBRARY is not None:
         return 0.0 + _ddot(a.shape[0], a.ctypes.data, 1, b.ctypes.data, 1)
 
 
-# (helper, shape of its first argument, of its second, the numpy form it stands for)
-_CASES = tuple((lambda a, b: gemm(a, b, NO), sa, sb, lambda a, b: a.dot(b))
-               for sa, sb in (((9, 9), (9, 9)), ((2, 9), (9, 2)), ((9, 2), (2, 2)), ((9, 2), (2, 9)))) + tuple(
-    (lambda a, b: gemm(a, b, TR), sa, sb, lambda a, b: a.dot(b.T)) for sa, sb in (((9, 9), (9, 9)), ((9, 9), (2, 9)),
-                                                                               ((9, 2), (9, 2)))) + (
-    (lambda a, b: gemv(a, b, NO), (9, 9), (9,), lambda a, b: a.dot(b)),
-    (lambda a, b: gemv(a, b, NO), (9, 2), (2,), lambda a, b: a.dot(b)),
-    (lambda a, b: gemv(a, b, TR), (2, 2), (2,), lambda a, b: b.dot(a)),
-    (lambda a, b: dot(a, b), (9,), (9,), lambda a, b: float(a.dot(b))),
-    (lambda a, b: dot(a, b), (2,), (2,), lambda a, b: float(a.dot(b))))
+def _cases() -> list:
+    """(helper, its ndarray.dot form, shapes of the two arguments): every product the
+    filter makes (estimator/kernels.py, estimator/output.py)."""
+    cases = [(lambda a, b: gemm(a, b, NO), lambda a, b: a.dot(b), shapes)
+             for shapes in (((9, 9), (9, 9)), ((2, 9), (9, 2)), ((9, 2), (2, 2)), ((9, 2), (2, 9)))]
+    cases += [(lambda a, b: gemm(a, b, TR), lambda a, b: a.dot(b.T), shapes)
+              for shapes in (((9, 9), (9, 9)), ((9, 9), (2, 9)), ((9, 2), (9, 2)))]
+    cases += [(lambda a, b: gemv(a, b, NO), lambda a, b: a.dot(b), shapes) for shapes in (((9, 9), (9,)), ((9, 2), (2,)))]
+    cases.append((lambda a, b: gemv(a, b, TR), lambda a, b: b.dot(a), ((2, 2), (2,))))
+    cases += [(dot, lambda a, b: float(a.dot(b)), shapes) for shapes in (((9,), (9,)), ((2,), (2,)))]
+    return cases
 
 
 def check(trials: int = 40) -> bool:
@@ -104,11 +113,15 @@ def check(trials: int = 40) -> bool:
     if LIBRARY is None:
         return False
     rng = np.random.default_rng(0)
-    for _ in range(trials):
-        for helper, sa, sb, form in _CASES:
-            a = rng.standard_normal(sa) * 10.0 ** rng.uniform(-6, 3)
-            b = rng.standard_normal(sb) * 10.0 ** rng.uniform(-6, 3)
-            if np.asarray(helper(a, b)).tobytes() != np.asarray(form(a, b)).tobytes():
-                return False
+    try:
+        cases = _cases()
+        for _ in range(trials):
+            for helper, form, (sa, sb) in cases:
+                a = rng.standard_normal(sa) * 10.0 ** rng.uniform(-6, 3)
+                b = rng.standard_normal(sb) * 10.0 ** rng.uniform(-6, 3)
+                if np.asarray(helper(a, b)).tobytes() != np.asarray(form(a, b)).tobytes():
+                    return False
+    except Exception:  # noqa: BLE001 - a helper that does not compile or link: not available
+        return False
     AVAILABLE = True
     return True
