@@ -2,7 +2,8 @@
 
     .venv/bin/python bench/bench_ekf.py [--seconds 60] [--filterpy]
 
-Kinematic truth (no slip, no sideslip: KINEMATIC_EST). Prints microseconds per tick
+Kinematic truth (no slip, no sideslip: KINEMATIC_EST). Says which kernels run (numba,
+numpy's BLAS inside them: estimator/jit.py, estimator/blas.py). Prints microseconds per tick
 (update() of what arrived + predict() + estimate()), the cost of a predict and of each update
 kind, the worst tick, and position/heading RMSE and pose NEES at the defaults (full sensor
 models). --filterpy adds filterpy's own calls against the estimator's where it does not use
@@ -29,7 +30,9 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from common.messages import (EncoderMeasurement, ImuMeasurement, PressureMeasurement,  # noqa: E402
                                 StateEstimate, UwbMeasurement)
+from estimator import blas  # noqa: E402
 from estimator.ekf import IPSI, IW, IX, IY, IYB, NX, Estimator, jacobian_f  # noqa: E402
+from estimator.jit import HAVE_NUMBA  # noqa: E402
 from common.angles import wrap_pi  # noqa: E402
 from estimator.process import predict_state, process_noise, vy_variance  # noqa: E402
 from sitl.sensors import SensorSuite  # noqa: E402
@@ -220,6 +223,7 @@ def main() -> None:
         for name, (ours, fp, diff) in filterpy_vs_ours().items():
             print(f"{name:48s} ours {ours:6.1f} us  filterpy {fp:6.1f} us  max |diff| {diff:.1e}")
     mic = micro()
+    print(f"kernels: numba {HAVE_NUMBA}, numpy's BLAS inside them {blas.AVAILABLE} (estimator/jit.py, blas.py)")
     for name, dt in mic.items():
         print(f"{name:40s} {dt * 1e6:7.1f} us")
     pu = mic[f"ekf.predict ({NX} states)"] + mic["IMU update (gyro + yaw + gravity)"]
