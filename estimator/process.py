@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from estimator.jit import njit
+from estimator.jit import HAVE_NUMBA, njit
 from estimator.sideslip import SideslipModel, grad_of, vy_of
 
 NX = 9
@@ -85,6 +85,10 @@ def jacobian_f(x: np.ndarray, dt: float, vy_tau_s: float = 10.0, slip_tau_s: flo
 # predict_state 5.2 -> 2.1 us, output_jacobian 4.4 -> 1.6 us; predict_state runs 1.3 times a
 # 100 Hz tick, output_jacobian once.
 SS_OFF = (0.0, 0.0, 0.0, 1.0, 0.0)  # SideslipModel.k of no model: vy_of, grad_of give 0
+_EYE = np.eye(NX)
+_OUT_F = np.eye(NX)  # output_jacobian_kernel's fixed entries
+_OUT_F[IW, IW] = _OUT_F[IV, IV] = 0.0
+_OUT_F[IW, IB] = -1.0
 
 
 @njit(cache=True, inline="always")
@@ -115,14 +119,15 @@ def predict_kernel(x, dt, vy_tau_s, slip_tau_s, yb_tau_s, k, has_ss, wrap):
     vy_m = vy + vy_of(k, psi, v, w) if has_ss else vy
     dX, dY, rx, ry = _pose_rows(psi, v, w, vy_m, dt, k)
     e_vy, e_s, e_yb = math.exp(-dt / vy_tau_s), math.exp(-dt / slip_tau_s), math.exp(-dt / yb_tau_s)
-    F = np.eye(NX)
+    F = _EYE.copy()  # a copy of a template: 0.3 us against np.eye's 1.4 in plain Python
     F[IX, IPSI], F[IX, IV], F[IX, IW], F[IX, IVY] = rx[0], rx[1], rx[2], rx[3]
     F[IY, IPSI], F[IY, IV], F[IY, IW], F[IY, IVY] = ry[0], ry[1], ry[2], ry[3]
     F[IPSI, IW] = dt
     F[IVY, IVY] = e_vy
     F[IS, IS] = e_s
     F[IYB, IYB] = e_yb
-    out = x.copy()
+    out = np.empty(NX)
+    out[:] = x  # x an array, or (plain Python, no numba) a list of its floats
     out[IX] += dX
     out[IY] += dY
     psi_n = psi + w * dt
@@ -131,6 +136,13 @@ def predict_kernel(x, dt, vy_tau_s, slip_tau_s, yb_tau_s, k, has_ss, wrap):
     out[IS] = s_ * e_s
     out[IYB] = yb * e_yb
     return out, F
+
+
+if not HAVE_NUMBA:  # plain Python (estimator/jit.py): the state as a list of floats, faster than numpy scalars
+    _predict_floats = predict_kernel
+
+    def predict_kernel(x, *rest):  # noqa: F811
+        return _predict_floats(x.tolist(), *rest)
 
 
 def predict_state(x: np.ndarray, dt: float, vy_tau_s: float = 10.0, slip_tau_s: float = 5.0,
@@ -151,9 +163,7 @@ def output_jacobian_kernel(x, lag, k, vy_tau_s, slip_tau_s, yb_tau_s, ss_k, has_
     if has_ss:
         vy = vy + vy_of(ss_k, psi, v, w)
     rx, ry = _pose_rows(psi, v, w, vy, lag, ss_k)[2:]
-    F = np.eye(NX)  # the filter's F with the w, v columns moved to b and slip, their rows replaced
-    F[IW, IW] = F[IV, IV] = 0.0
-    F[IW, IB] = -1.0
+    F = _OUT_F.copy()  # the filter's F with the w, v columns moved to b and slip, their rows replaced
     F[IX, IPSI], F[IX, IB], F[IX, IVY], F[IX, IS] = rx[0], -rx[2], rx[3], -rx[1] * v / k
     F[IY, IPSI], F[IY, IB], F[IY, IVY], F[IY, IS] = ry[0], -ry[2], ry[3], -ry[1] * v / k
     F[IPSI, IB] = -lag
@@ -162,6 +172,13 @@ def output_jacobian_kernel(x, lag, k, vy_tau_s, slip_tau_s, yb_tau_s, ss_k, has_
     F[IS, IS] = math.exp(-lag / slip_tau_s)
     F[IYB, IYB] = math.exp(-lag / yb_tau_s)
     return F
+
+
+if not HAVE_NUMBA:  # plain Python, as predict_kernel
+    _jacobian_floats = output_jacobian_kernel
+
+    def output_jacobian_kernel(x, *rest):  # noqa: F811
+        return _jacobian_floats(x.tolist(), *rest)
 
 
 def output_jacobian(x: np.ndarray, lag: float, k: float, vy_tau_s: float, slip_tau_s: float,
