@@ -1,6 +1,7 @@
 """Cost of the estimator per 100 Hz control tick, and its accuracy, on the test trajectories.
 
     .venv/bin/python bench/bench_ekf.py [--seconds 60] [--filterpy]
+    .venv/bin/python bench/bench_ekf.py --replay ROOT [--scenarios NAME ...]
 
 Kinematic truth (no slip, no sideslip: KINEMATIC_EST). Says which kernels run (numba,
 numpy's BLAS inside them: estimator/jit.py, estimator/blas.py). Prints microseconds per tick
@@ -8,7 +9,10 @@ numpy's BLAS inside them: estimator/jit.py, estimator/blas.py). Prints microseco
 kind, the worst tick, and position/heading RMSE and pose NEES at the defaults (full sensor
 models). --filterpy adds filterpy's own calls against the estimator's where it does not use
 them (estimator/filter.py, process.py, output.py say why): time a call (timeit, best of 7)
-and the difference they make to x, P or Q.
+and the difference they make to x, P or Q. --replay ROOT records every call the closed loop
+(sitl.runner.run, FLCT on the EKF) makes on the estimator in each scenario, replays them on
+this tree's estimator and on ROOT's (a copy of another version), and says whether every
+estimate, covariance, final state and count is the same to the bit, and the time per tick.
 """
 
 from __future__ import annotations
@@ -214,11 +218,121 @@ def filterpy_vs_ours() -> dict:
     return out
 
 
+# --- replay: the estimator of two trees on the same recorded inputs -----------------------
+# A worker, run with another tree first on sys.path: replays the recorded calls (one log per
+# estimator: its construction, then update / predict / estimate / covariance), pickles every
+# output (estimates' fields, covariances' bytes, the final x, P, counts and flags) and the
+# time per tick.
+_REPLAY_WORKER = """
+import pickle, sys, time
+root, logs_path, out_path = sys.argv[1:4]
+sys.path.insert(0, root)
+import companion.params, sitl.params, estimator.params  # the registries Params unpickles with
+import common.messages as cm
+from estimator.ekf import Estimator
+Estimator()  # the first one compiles or loads the kernels (estimator/ekf.py): not timed
+out, t_all, ticks = [], 0.0, 0
+for init, calls in pickle.load(open(logs_path, "rb")):
+    ops = [(k, getattr(cm, a[0])(*a[1]) if k == "update" else a) for k, a in calls]
+    got, t0 = [], time.perf_counter()
+    e = Estimator(*init[0], **init[1])
+    for k, a in ops:
+        if k == "update":
+            e.update(a)
+        elif k == "predict":
+            e.predict(a)
+            ticks += 1
+        elif k == "estimate":
+            o = e.estimate()
+            got.append((o.t_s, o.x_m, o.y_m, o.psi_rad, o.v_mps, o.psi_dot_rps, int(o.health), o.pos_sigma_m,
+                        o.psi_sigma_rad, o.vy_mps, o.slip_excess, o.vy_excess_mps))
+        else:
+            got.append(e.covariance.tobytes())
+    t_all += time.perf_counter() - t0
+    got.append((e.ekf.x.tobytes(), e.ekf.P.tobytes(), dict(e.stats), e.health(), e.gyro_failed, e.position_failed))
+    out.append(got)
+pickle.dump((out, t_all / ticks * 1e6, ticks), open(out_path, "wb"))
+"""
+
+
+def _record(scenarios: list[str]) -> list:
+    """The calls the closed loop (sitl.runner.run, FLCT on the EKF, no log) makes on each
+    estimator of each scenario: [(init args, [(call, args)])]."""
+    from sitl import scenario
+    from sitl.runner import run
+    logs: list = []
+    methods = {a: getattr(Estimator, a) for a in ("__init__", "update", "predict", "estimate")}
+    cov = Estimator.covariance
+
+    def init(self, *a, **kw):
+        self._log = []
+        logs.append(((a, kw), self._log))
+        methods["__init__"](self, *a, **kw)
+
+    def wrap(name):
+        def call(self, *a):
+            self._log.append((name, (type(a[0]).__name__, tuple(getattr(a[0], f) for f in a[0].__slots__))
+                              if name == "update" else a[0] if a else None))
+            return methods[name](self, *a)
+        return call
+    Estimator.__init__ = init
+    for name in ("update", "predict", "estimate"):
+        setattr(Estimator, name, wrap(name))
+    Estimator.covariance = property(lambda self: (self._log.append(("covariance", None)), cov.fget(self))[1])
+    try:
+        for name in scenarios:
+            scn = scenario.load(name)
+            run(scn, scn.make_params().replace(estimator="ekf"), mcap_path=None, keep_series=False)
+    finally:
+        for name, fn in methods.items():
+            setattr(Estimator, name, fn)
+        Estimator.covariance = cov
+    return [log for log in logs if len(log[1]) > 10]  # the warm-up's throwaway estimator left out
+
+
+def replay(other: str, scenarios: list[str]) -> None:
+    """Replay the recorded inputs of ``scenarios`` on this tree's estimator and on the one in
+    ``other``; say whether every output is the same to the bit, and the time per tick."""
+    import pickle
+    import subprocess
+    import tempfile
+    here = os.path.abspath(os.path.join(os.path.dirname(__file__), ".."))
+    with tempfile.TemporaryDirectory() as tmp:
+        logs = os.path.join(tmp, "logs.pkl")
+        with open(logs, "wb") as f:
+            pickle.dump(_record(scenarios), f)
+        res = {}
+        for root in (other, here):
+            out = os.path.join(tmp, "out.pkl")
+            subprocess.run([sys.executable, "-c", _REPLAY_WORKER, os.path.abspath(root), logs, out], check=True)
+            with open(out, "rb") as f:
+                res[root] = pickle.load(f)
+    (a, us_a, ticks), (b, us_b, _) = res[other], res[here]
+    same = a == b
+    print(f"replay of {', '.join(scenarios)}: {ticks} ticks, {sum(map(len, a))} outputs: "
+          f"{'bit-identical' if same else 'DIFFERENT'}; {us_a:.1f} us a tick ({other}), {us_b:.1f} us ({here})")
+    if not same:
+        worst = 0.0
+        for ra, rb in zip(a, b):
+            for oa, ob in zip(ra[:-1], rb[:-1]):
+                if oa != ob:
+                    u, v = ((np.frombuffer(o) if isinstance(o, bytes) else np.array(o)) for o in (oa, ob))
+                    worst = max(worst, float(np.abs(u - v).max()))
+        print(f"  largest difference in an output {worst:.3e}; final health, counts and flags "
+              f"{'the same' if all(ra[-1][2:] == rb[-1][2:] for ra, rb in zip(a, b)) else 'DIFFERENT'}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--filterpy", action="store_true", help="also time filterpy's calls against ours")
+    ap.add_argument("--replay", metavar="ROOT", help="only replay recorded closed-loop inputs on this tree's "
+                    "estimator and ROOT's: the same numbers to the bit? and the time per tick")
+    ap.add_argument("--scenarios", nargs="*", default=["paper_circle", "paper_straight"])
     a = ap.parse_args()
+    if a.replay:
+        replay(a.replay, a.scenarios)
+        return
     if a.filterpy:
         for name, (ours, fp, diff) in filterpy_vs_ours().items():
             print(f"{name:48s} ours {ours:6.1f} us  filterpy {fp:6.1f} us  max |diff| {diff:.1e}")
