@@ -23,6 +23,7 @@ import numpy as np
 
 from common.messages import (EncoderMeasurement, Health, ImuMeasurement, PressureMeasurement,
                                 StateEstimate, UwbMeasurement)
+from estimator import blas
 from estimator.aid_sources.encoders import EncoderAiding
 from estimator.aid_sources.gravity import GravityHeading, heading_from_specific_force  # noqa: F401
 from estimator.aid_sources.imu import ImuAiding
@@ -30,8 +31,9 @@ from estimator.aid_sources.pressure import PressureGauge
 from estimator.aid_sources.uwb import UwbAiding, h_uwb_vel, jacobian_uwb_vel  # noqa: F401
 from estimator.filter import UnicycleEKF
 from estimator.horizon import DelayBuffer
+from estimator.jit import HAVE_NUMBA
 from estimator.monitors import GyroCheck, GyroFailCheck, OdometryCheck, health
-from estimator.output import carry_state, output_covariance
+from estimator.output import carry_kernel, output_covariance, record_row
 from estimator.params import resolve
 from common.angles import wrap_pi
 from estimator.process import (IB, IPSI, IS, IV, IVY, IW, IX, IY, IYB, NX, f_state,  # noqa: F401
@@ -67,7 +69,10 @@ class Estimator:
         self.p = p = resolve(params_like, **overrides)
         self.ss = SideslipModel(p, p.ekf_vy_model_gain)  # keeps its pressure across resets
         self.ekf = UnicycleEKF(p.ekf_vy_tau_s, p.ekf_slip_tau_s, self.ss, p.ekf_yaw_bias_tau_s)
+        self._slip_mean, self._gyro_gate = float(p.ekf_slip_mean), float(p.ekf_gyro_out_gate_rps)  # the kernel's types
         self.reset(initial if initial is not None else (0.0, 0.0, 0.0), t_s)
+        if not _WARM:
+            _warm_kernels()
 
     # --- state management ----------------------------------------------------------------
     def reset(self, state: Any, t_s: float | None = None) -> None:
@@ -165,7 +170,7 @@ class Estimator:
             self.stats["late"] += 1
             self._fuse(m)
             return
-        if self._buf.push(t, m):
+        if self._buf.push(t, m, *record_row(m, self.enc)):
             self.stats["dropped_overflow"] += 1
 
     # --- fusion --------------------------------------------------------------------------
@@ -222,8 +227,8 @@ class Estimator:
         x, p = self.ekf.x, self.p
         t_end = self.t_now
         gyro_in = not self.gyro_fail.failed
-        X, Y, psi, v, w, vy = carry_state(x, self.t_h, t_end, self._buf.items, self.ss, self.enc,
-                                          p.ekf_slip_mean, gyro_in, p.ekf_gyro_out_gate_rps)
+        X, Y, psi, v, w, vy = carry_kernel(x, self.t_h, t_end, self._buf.rows(), self.ss.k, self._slip_mean,
+                                           self.enc.slip_sin, gyro_in, self._gyro_gate)
         lag = t_end - self.t_h
         if lag > 0.0:
             self._out_P = output_covariance(p, x, self.ekf.P, self.ss, self.enc.track_ratio(x), lag,
@@ -232,9 +237,9 @@ class Estimator:
             self._out_P = self.ekf.P.copy()
         P = self._out_P
         h, _ = self.health()
-        self._out = StateEstimate(t_end, X, Y, wrap_pi(psi), v, w, h,
-                                  math.sqrt(0.5 * (P[IX, IX] + P[IY, IY])), math.sqrt(P[IPSI, IPSI]),
-                                  vy, float(x[IS]), float(x[IVY]))
+        self._out = StateEstimate(t_end, X, Y, wrap_pi(psi), v, w, h,  # .item: the same values as floats
+                                  math.sqrt(0.5 * (P.item(IX, IX) + P.item(IY, IY))), math.sqrt(P.item(IPSI, IPSI)),
+                                  vy, x.item(IS), x.item(IVY))
 
     def estimate(self) -> StateEstimate:
         if self._out is None:
@@ -246,3 +251,25 @@ class Estimator:
         if self._out is None:
             self._output()
         return self._out_P.copy()
+
+
+_WARM: list[bool] = []  # the kernels have run once in this process
+
+
+def _warm_kernels() -> None:
+    """Run the numba kernels once (estimator/jit.py), on a throwaway estimator, when the first
+    one is built: numba compiles a kernel on its first call (or loads it from its disk
+    cache), which would otherwise happen inside the first control tick (measured on this
+    2-core box, loaded: 4.5-6.2 s cold, 0.25 s from the cache)."""
+    _WARM.append(True)
+    if not HAVE_NUMBA:
+        return
+    blas.check()  # numpy's BLAS inside the kernels, where it gives ndarray.dot's bits
+    e = Estimator(None, (0.0, 0.0, 0.0), ekf_delay_s=0.02)
+    e.update(PressureMeasurement(0.0, 3000.0))
+    for k in range(1, 6):  # the first records reach the horizon (fused) at the fourth
+        t = 0.01 * k
+        for m in (ImuMeasurement(t, 0.0, 0.0, 0.0, 9.81, 0.0), EncoderMeasurement(t, 1.0, 1.0), UwbMeasurement(t, 0.0, 0.0)):
+            e.update(m)
+        e.predict(t)
+        e.estimate()

@@ -22,7 +22,10 @@ on a P after 2 s of fusion; filterpy's call with the same gate computed before i
   scalar IMU-yaw update        ours 19-21 us, filterpy 40-44 us (wrapped residual)
 (ours before the updates below were written with ndarray.dot and broadcast products, the
 same numbers to the bit: since then, timeit on the same P, scalar 20 -> 14 us, 2-D 27 -> 17
-us; replays of recorded runs show x, P and every estimate unchanged to the bit.)
+us; replays of recorded runs show x, P and every estimate unchanged to the bit. Then with
+their elementwise steps as numba kernels, estimator/kernels.py: scalar 14 -> 7-8 us, 2-D 16
+-> 13 us; then each update one call with numpy's BLAS inside, estimator/blas.py: scalar 3.0
+us, 2-D 6.9 us; x, P and every estimate of replayed closed-loop runs unchanged to the bit.)
 There are three scalar updates per 100 Hz IMU sample and one per 50 Hz encoder sample:
 with every update routed through filterpy's (same gates), a replay of nine recorded runs
 (15 500 ticks, the paper scenarios among them) took 12.8 s against 10.5 s, and its
@@ -34,11 +37,15 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from common.angles import wrap_pi
-from estimator.process import IPSI, NX, predict_state
+from estimator import blas
+from estimator.kernels import innovation_2x2, scalar_close, scalar_gain, vector_close
+from estimator.process import IPSI, NX, SS_OFF, predict_kernel
 from estimator.sideslip import SideslipModel
 
 _E = np.eye(NX)
+_F64 = np.dtype(np.float64)
+if blas.LIBRARY is not None:
+    from estimator.kernels import fuse_scalar_blas, fuse_vector_blas
 
 
 class UnicycleEKF(ExtendedKalmanFilter):
@@ -55,59 +62,56 @@ class UnicycleEKF(ExtendedKalmanFilter):
 
     def predict_x(self, u: float = 0.0) -> None:
         """u is the step dt. Sets F at the prior state, then moves x through f (one pass:
-        estimator/process.py predict_state, the same numbers as jacobian_f and f_state)."""
-        x, self.F = predict_state(self.x, u, self.vy_tau_s, self.slip_tau_s, self.ss, self.yb_tau_s)
-        x[IPSI] = wrap_pi(x.item(IPSI))
-        self.x = x
+        estimator/process.py predict_state's kernel, the same numbers as jacobian_f and
+        f_state), the heading wrapped."""
+        ss = self.ss
+        self.x, self.F = predict_kernel(self.x, float(u), self.vy_tau_s, self.slip_tau_s, self.yb_tau_s,
+                                        SS_OFF if ss is None else ss.k, ss is not None, True)
 
     # The updates below are the same operations as written out with ``@`` and np.outer, in
     # the same order (bit for bit: tests/test_ekf_speed_equivalence.py), with ndarray.dot for
     # ``@`` (numpy 2's matmul costs ~1.4 us a call on these 9x9 / 9 arrays, dot ~0.7 us: the
-    # same BLAS call) and a broadcast product for np.outer (~2.2 us, the Python wrapper).
-    # Measured (timeit, the same P, the gyro row): fuse_scalar 20 -> 14 us, 3.5 calls a tick.
+    # same BLAS call). Each update is one jitted call with numpy's BLAS inside where that is
+    # available (estimator/blas.py), else its elementwise steps are kernels between the
+    # ndarray.dot products (estimator/kernels.py): timeit, the same P and gyro row, 13.5 ->
+    # 7.1 -> 3.0 us (the numpy forms before: 20 -> 14 us against ``@`` / np.outer); 3.5 calls
+    # a tick.
     def fuse_scalar(self, h: np.ndarray, innov: float, r: float, gate: float) -> tuple[bool, float]:
         """Fuse one scalar measurement with row h, innovation z - h(x), variance r.
         Returns (accepted, normalised squared innovation)."""
+        if blas.AVAILABLE and self.P.dtype == _F64 and h.dtype == _F64:
+            done, d2, P, x = fuse_scalar_blas(self.P, self.x, h, innov, r, gate, IPSI)
+            if done >= 0:
+                if done:
+                    self.P, self.x = P, x
+                return done == 1, d2
         P = self.P
         pht = P.dot(h)
         s = float(h.dot(pht)) + r
         d2 = innov * innov / s
         if d2 > gate:
             return False, d2
-        k = pht / s
-        ikh = _E - k[:, None] * h
-        A = ikh.dot(P).dot(ikh.T)
-        kk = k[:, None] * k
-        kk *= r
-        A += kk
-        P = A + A.T
-        P *= 0.5
-        self.P = P
-        x = self.x + k * innov
-        x[IPSI] = wrap_pi(x.item(IPSI))  # on a Python float: the same value, 3x cheaper
-        self.x = x
+        k, ikh = scalar_gain(pht, h, s)
+        self.P, self.x = scalar_close(ikh.dot(P).dot(ikh.T), k, r, self.x, innov, IPSI)
         return True, d2
 
     def fuse_vector(self, H: np.ndarray, innov: np.ndarray, R: np.ndarray, gate: float) -> tuple[bool, float]:
         """Fuse a 2-D measurement (Joseph form). Returns (accepted, Mahalanobis d^2)."""
+        if blas.AVAILABLE and self.P.dtype == _F64 and H.dtype == _F64 and innov.dtype == _F64 and R.dtype == _F64:
+            done, d2, P, x, S, Si, K = fuse_vector_blas(self.P, self.x, H, innov, R, gate, IPSI)
+            if done >= 0:
+                if done:
+                    self.P, self.x = P, x
+                    self.y, self.S, self.SI, self.K = innov, S, Si, K
+                return done == 1, d2
         P = self.P
         pht = P.dot(H.T)
-        S = H.dot(pht) + R
-        a, b, c, d = S.ravel().tolist()
-        det = a * d - b * c
-        Si = np.array([[d, -b], [-c, a]]) / det
+        S, Si = innovation_2x2(H.dot(pht), R)
         d2 = float(innov.dot(Si).dot(innov))
         if d2 > gate:
             return False, d2
         K = pht.dot(Si)
         ikh = _E - K.dot(H)
-        A = ikh.dot(P).dot(ikh.T)
-        A += K.dot(R).dot(K.T)
-        P = A + A.T
-        P *= 0.5
-        self.P = P
-        x = self.x + K.dot(innov)
-        x[IPSI] = wrap_pi(x.item(IPSI))
-        self.x = x
+        self.P, self.x = vector_close(ikh.dot(P).dot(ikh.T), K.dot(R).dot(K.T), self.x, K.dot(innov), IPSI)
         self.y, self.S, self.SI, self.K = innov, S, Si, K
         return True, d2
