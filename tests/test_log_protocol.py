@@ -53,7 +53,8 @@ def make_log(path, n: int, mtime: float | None = None, close: bool = True) -> Mc
 class Vehicle:
     """The engine with a manual clock; ``run()`` polls until nothing is left to send."""
 
-    def __init__(self, directory, current=None, first_id: int = 1, rate: float | None = None) -> None:
+    def __init__(self, directory, current=None, first_id: int = 1, rate: float | None = None,
+                 perf=time.perf_counter) -> None:
         self.t = 100.0
         self.armed = False
         self.sent: list = []
@@ -62,7 +63,7 @@ class Vehicle:
         self.proto = LogProtocol(MAV, self.files, send=self.sent.append,
                                  statustext=lambda sev, text: self.said.append(text),
                                  armed=lambda: self.armed, first_id=lambda: first_id,
-                                 rate=rate, clock=lambda: self.t, perf=time.perf_counter)
+                                 rate=rate, clock=lambda: self.t, perf=perf)
 
     def ask(self, msg) -> None:
         assert self.proto.handle(wire(msg))
@@ -235,7 +236,9 @@ def test_a_log_deleted_after_listing_ends_with_count_0(logs):
 # --- pacing ----------------------------------------------------------------------------------
 def test_a_poll_sends_at_most_the_burst_then_the_rate_per_period(logs):
     d, cur = logs
-    v = Vehicle(d, cur)
+    # the per-poll time budget (POLL_S of perf_counter) held still: on a loaded machine it ran
+    # out before the burst was sent, and this test is about the rate, not the budget
+    v = Vehicle(d, cur, perf=lambda: 0.0)
     v.listing()
     v.ask(MAV.log_request_data_encode(1, 1, 2, 0, 0xFFFFFFFF))
     n = len(v.sent)
