@@ -114,7 +114,8 @@ class _Gauge(_Emu):
 class _Tracks(_Emu):
     def __init__(self, d: Device, ctx) -> None:
         from sitl.devices.odrive_emu import feed, track_axes
-        self.left, self.right = track_axes(d.options["left_node"], d.options["right_node"], **d.calibration)
+        # a frame per encoder-model sample (odrive_emu.py): at 10 ms each went twice (801 records of 394 samples in 8 s)
+        self.left, self.right = track_axes(d.options["left_node"], d.options["right_node"], encoder_period_s=0.0, **d.calibration)
         self._feed = feed
         self._ctx = ctx
         self._driving = [False, False]  # in closed-loop velocity control (at power-up: IDLE)

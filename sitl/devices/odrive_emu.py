@@ -7,6 +7,11 @@ error. It answers Set_Axis_State, Set_Controller_Mode, Set_Input_Vel, Clear_Erro
 remote requests for Heartbeat and Get_Encoder_Estimates, and transmits Heartbeat and
 Get_Encoder_Estimates cyclically at ODrive's documented default rates, 100 ms and 10 ms
 (``heartbeat_rate_ms``, ``encoder_rate_ms``; ODrive's docs/can-protocol.rst). ODrive's
+``encoder_period_s = 0`` sends one Get_Encoder_Estimates per ``measure()`` instead, at the next
+poll: what ``sitl devices`` uses, so each sample of the simulator's encoder model (enc_rate_hz,
+50 Hz) reaches the driver once, when it is taken (a 10 ms timer repeated each 50 Hz sample: the
+companion fused every sample twice, the repeat 10 ms stale: along-track estimate error 4.87 mm
+rms against 4.76 mm on the model's own records, lateral and heading unchanged). ODrive's
 watchdog (off by default, as on the ODrive) idles the axis with WATCHDOG_TIMER_EXPIRED once no
 frame has reached it for ``watchdog_timeout_s``.
 
@@ -56,6 +61,7 @@ class ODriveAxisEmu:
         self._t_last: float | None = None
         self._t_rx = -math.inf
         self._next_hb = self._next_enc = None
+        self._measured = False  # a measure() not yet sent (encoder_period_s = 0)
         self._replies: list[can.Message] = []
 
     # --- the plant's side --------------------------------------------------------------------
@@ -69,6 +75,7 @@ class ODriveAxisEmu:
     def measure(self, omega_rps: float) -> None:
         """The sprocket speed (rad/s) this axis reports from now on."""
         self.vel_tps = self.sign * omega_rps * self.gear_ratio / TWO_PI
+        self._measured = True
 
     def inject_fault(self, axis_error: int) -> None:
         self.axis_error |= axis_error
@@ -129,7 +136,11 @@ class ODriveAxisEmu:
         if t_s >= self._next_hb:
             out.append(self._heartbeat())
             self._next_hb = next_due(self._next_hb, self.heartbeat_period_s, t_s)
-        if t_s >= self._next_enc:
+        if self.encoder_period_s <= 0.0:
+            if self._measured:
+                out.append(F.encoder_estimates(self.node_id, self.pos_turns, self.vel_tps))
+                self._measured = False
+        elif t_s >= self._next_enc:
             out.append(F.encoder_estimates(self.node_id, self.pos_turns, self.vel_tps))
             self._next_enc = next_due(self._next_enc, self.encoder_period_s, t_s)
         return out
