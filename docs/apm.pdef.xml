@@ -726,6 +726,10 @@
         <field name="Units">deg</field>
         <field name="Range">0 90</field>
       </param>
+      <param humanName="A waypoint closer than this to where its leg starts counts..." name="MIS_ACCEPT_RAD" documentation="A waypoint closer than this to where its leg starts counts as reached: no leg and no pivot onto a bearing the position noise sets. Chosen: the 1 cm tracking band; at a mission's start the estimate is 3-5 mm off the truth, and paper_straight.plan's first waypoint, 2.9 mm from its start, pivoted the robot 0-112 deg by chance before. Parameter file and --set: mis_accept_radius_m." user="Standard">
+        <field name="Units">m</field>
+        <field name="Range">0.001 1</field>
+      </param>
       <param humanName="Longest mission accepted: its reference, driven from its..." name="MIS_MAX_DURATION" documentation="Longest mission accepted: its reference, driven from its first item, must end within this. Chosen: 10 h, longer than any mission on a 10 m wall at the lowest speed; 1e30 s loiters were accepted and flown before. Parameter file and --set: mis_max_duration_s. Read-only over MAVLink: a mission sanity limit: the link's missions are checked against it." user="Advanced">
         <field name="Units">s</field>
         <field name="Range">60 604800</field>

@@ -316,10 +316,10 @@ def build_plan(items: list[MissionItem], start: Pose, p: Params, *, home_item: b
         if abs(d) >= max(p.mis_corner_deg, 1e-6):
             add(Pivot(d, pivot_rate), seq)
 
-    def goto(x: float, y: float, seq: int) -> None:
+    def goto(x: float, y: float, seq: int, reached_m: float = 1e-3) -> None:
         dx, dy = x - pose.x_m, y - pose.y_m
         dist = math.hypot(dx, dy)
-        if dist < 1e-3:
+        if dist < reached_m:
             return
         h = math.degrees(math.atan2(dy, dx))
         turn_to(h, seq)
@@ -330,7 +330,7 @@ def build_plan(items: list[MissionItem], start: Pose, p: Params, *, home_item: b
         c = it.command
         if c == NAV_WAYPOINT:
             x, y = wall.position(it)
-            goto(x, y, it.seq)
+            goto(x, y, it.seq, p.mis_accept_radius_m)  # within it: reached where the robot is
             if _f(it.param1) > 0.0:
                 add(Hold(it.param1), it.seq)
         elif c in (NAV_LOITER_TURNS, NAV_LOITER_TIME):

@@ -17,6 +17,11 @@ MISSION_SPECS = register((
     param("mis_pivot_dps", 20.0, "deg/s", 1.0, 180.0, "mavlink", "Turn rate of the pivots at mission corners."),
     param("mis_corner_deg", 2.0, "deg", 0.0, 90.0, "mavlink",
        "Heading changes below this at a corner are driven without a pivot."),
+    param("mis_accept_radius_m", 0.01, "m", 0.001, 1.0, "mavlink",
+       "A waypoint closer than this to where its leg starts counts as reached: no leg and no "
+       "pivot onto a bearing the position noise sets. Chosen: the 1 cm tracking band; at a "
+       "mission's start the estimate is 3-5 mm off the truth, and paper_straight.plan's first "
+       "waypoint, 2.9 mm from its start, pivoted the robot 0-112 deg by chance before.", mav_id="MIS_ACCEPT_RAD"),
     param("wall_x_min_m", 0.0, "m", -1e4, 1e4, "mavlink", "Wall bounds: left edge (wall X)."),
     param("wall_x_max_m", 10.0, "m", -1e4, 1e4, "mavlink", "Wall bounds: right edge (wall X)."),
     param("wall_y_min_m", 0.0, "m", -1e4, 1e4, "mavlink", "Wall bounds: bottom edge (wall Y)."),

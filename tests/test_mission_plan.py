@@ -224,3 +224,17 @@ def test_a_wpl_without_home_saved_as_plan_gets_the_wall_origin_not_0_0(tmp_path)
     out = tmp_path / "nohome.plan"
     mp.save(pl, out)
     assert json.loads(out.read_text())["mission"]["plannedHomePosition"] == [P.origin_lat_deg, P.origin_lon_deg, 0.0]
+
+
+def test_a_waypoint_within_the_acceptance_radius_of_the_start_is_reached_where_the_robot_is():
+    """paper_straight.plan's first waypoint lies 2.9 mm from its start; with the estimate 3-5 mm
+    off, the bearing onto it was noise and the robot pivoted 0-112 deg onto it by chance."""
+    start = Pose(1.0, 1.0, math.pi / 2)
+    near = [waypoint_wall(0, 1.004, 0.997, P), waypoint_wall(1, 1.004, 2.0, P)]
+    plan = build_plan(near, start, P, home_item=False)
+    kinds = [type(pc.seg).__name__ for pc in plan.trajectory.pieces]
+    assert kinds == ["Line"]  # no pivot, no leg onto the first waypoint
+    assert plan.item_end_s[0] == 0.0 and plan.item_end_s[1] > 0.0
+    far = [waypoint_wall(0, 1.02, 1.0, P), waypoint_wall(1, 1.02, 2.0, P)]
+    kinds = [type(pc.seg).__name__ for pc in build_plan(far, start, P, home_item=False).trajectory.pieces]
+    assert kinds[:2] == ["Pivot", "Line"]  # 2 cm away: driven to (mis_accept_radius_m 1 cm)
