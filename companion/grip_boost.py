@@ -76,20 +76,21 @@ class GripBoost:
             return self.boost
         dt = 0.0 if self._t is None else min(max(t_s - self._t, 0.0), 0.1)
         self._t = t_s
-        if ey_m is not None and self._floor > 1.0:
-            self._lower_floor(dt, abs(ey_m))
+        if ey_m is not None:
+            self._converge(dt, abs(ey_m))
         if est.health is not Health.OK:
             return self.boost  # the slip states of a degraded estimate are not evidence
         a = min(dt / p.grip_tau_s, 1.0)
         # Under the start-up floor the tracks slip at a higher pressure than the learnt boost
         # would hold: Wong's shear law at small slip is i ~ F / (mu N), so the slip and the
         # sideslip seen at factor x the set-point are taken as factor / boost times that.
-        scale = max(self._floor, self.boost) / self.boost
+        scale = self.factor / self.boost
         self._slip += a * (scale * est.slip_excess - self._slip)
         self._vy += a * (scale * abs(est.vy_excess_mps) - self._vy)
         creep = 0.0
+        # converged once: drifting off is evidence (NaN, or a metre off, is not a creep)
         if ey_m is not None and self._ramp_s is not None and abs(ey_m) < 1.0:
-            self._ey += a * (abs(ey_m) - self._ey)  # converged once: drifting off is evidence
+            self._ey += a * (abs(ey_m) - self._ey)
             creep = p.grip_creep_gain * max(self._ey - p.grip_creep_ref_m, 0.0)
         want = (1.0 + p.grip_slip_gain * max(self._slip - p.grip_slip_ref, 0.0)
                 + p.grip_vy_gain * max(self._vy - p.grip_vy_ref_mps, 0.0) + creep)
@@ -97,15 +98,18 @@ class GripBoost:
             self.boost = min(want, p.grip_boost_max)
         return self.boost
 
-    def _lower_floor(self, dt: float, ey: float) -> None:
-        """Hold the floor until the robot has been within grip_start_window_m of the path for
-        grip_start_settle_s, then take it down to 1 over grip_start_ramp_s."""
+    def _converge(self, dt: float, ey: float) -> None:
+        """Converged: the robot has been within grip_start_window_m of the path for
+        grip_start_settle_s (``_ramp_s`` set; the creep evidence counts from then, floor or
+        none). Then the floor comes down to 1 over grip_start_ramp_s (never up: before a
+        ``start`` it is 1)."""
         p = self.p
         if self._ramp_s is None:
             self._in_s = self._in_s + dt if ey < p.grip_start_window_m else 0.0
             if self._in_s >= p.grip_start_settle_s:
                 self._ramp_s = 0.0
             return
-        self._ramp_s += dt
-        left = 1.0 - self._ramp_s / p.grip_start_ramp_s if p.grip_start_ramp_s > 0.0 else 0.0
-        self._floor = 1.0 + (p.grip_start_boost - 1.0) * max(left, 0.0)
+        if self._floor > 1.0:
+            self._ramp_s += dt
+            left = 1.0 - self._ramp_s / p.grip_start_ramp_s if p.grip_start_ramp_s > 0.0 else 0.0
+            self._floor = min(self._floor, 1.0 + (p.grip_start_boost - 1.0) * max(left, 0.0))

@@ -19,9 +19,10 @@ def _est(t, slip=0.0, vy=0.0, health=Health.OK):
     return StateEstimate(t, 0.0, 0.0, 0.0, 0.1, 0.0, health, slip_excess=slip, vy_excess_mps=vy)
 
 
-def _feed(g, t0, n, **kw):
+def _feed(g, t0, n, ey_m=None, **kw):
+    """n control periods of 10 ms from t0; ey_m: the lateral error to a followed path."""
     for k in range(n):
-        g.update(t0 + k * 0.01, _est(t0 + k * 0.01, **kw))
+        g.update(t0 + k * 0.01, _est(t0 + k * 0.01, **kw), ey_m)
     return t0 + n * 0.01
 
 
@@ -144,10 +145,7 @@ def test_the_first_tick_ramps_from_the_fan_command_start_up_left():
 
 
 def _drive(g, t0, seconds, ey_m=0.0, **kw):
-    n = int(round(seconds * 100))
-    for k in range(n):
-        g.update(t0 + k * 0.01, _est(t0 + k * 0.01, **kw), ey_m)
-    return t0 + n * 0.01
+    return _feed(g, t0, int(round(seconds * 100)), ey_m, **kw)
 
 
 def test_start_up_floor_holds_until_converged_then_ramps_down():
@@ -209,6 +207,11 @@ def test_creeping_off_the_path_once_converged_raises_the_boost():
     assert g.factor == 1.0
     _drive(g, t, 10.0, ey_m=-0.035)  # then 3.5 cm off, either side
     want = 1.0 + p.grip_creep_gain * (0.035 - p.grip_creep_ref_m)
+    assert g.boost == pytest.approx(want, abs=1e-3)
+    g = GripBoost(p.replace(grip_start_boost=1.0))  # no floor: the creep is evidence all the same
+    g.start()
+    t = _drive(g, 0.0, 2.0, ey_m=0.005)
+    _drive(g, t, 10.0, ey_m=0.035)
     assert g.boost == pytest.approx(want, abs=1e-3)
 
 
