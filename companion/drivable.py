@@ -11,6 +11,7 @@ from common.angles import wrap_pi
 from common.messages import Reference, StateEstimate
 from companion.model import RobotModel
 from companion.sideslip_adapt import SideslipAdaptation
+from companion.turn_table import turn_table
 
 _TABLES: dict = {}  # (parameters, (v, w)) -> offset table, see DrivableReference._table
 
@@ -99,11 +100,9 @@ class DrivableReference:
         # dp_min switches between its conditions with kinks, and so does the sideslip at
         # the set-point pressure; the real pressure lags the set-point and rounds them. A
         # +-SMOOTH_DEG circular moving average keeps the heading reference's rate free of
-        # steps (a 0.07 rad/s step at a kink set the robot oscillating).
-        h = self.SMOOTH_DEG * n // 360
-        tab = [sum(raw[(k + j) % n] for j in range(-h, h + 1)) / (2 * h + 1) for k in range(n)]
-        tab.append(tab[0])
-        return tab
+        # steps (a 0.07 rad/s step at a kink set the robot oscillating). The table is then
+        # solved at the rate the heading reference turns (companion/turn_table.py).
+        return turn_table(raw, self.SMOOTH_DEG, v, w)
 
     def prepare(self, trajectory) -> None:
         """Build the sideslip tables of every turning segment of a ReferenceTrajectory, and the

@@ -27,7 +27,8 @@ and more each; MISSION_START of 500 distinct circles answered in 15-32 ms over M
 thread would share the interpreter (the GIL) with the loop and take it at its own moments;
 numpy would mean rewriting the nested Newton solutions of companion/skid.py and model.py,
 no longer bit for bit the scalar code every run's metrics come from. A crab angle (one
-call, 4-5 ms) takes a period's idle time of its own.
+call, 4-5 ms) takes a period's idle time of its own, and so does a table's last step, its
+solution at the heading's own rate (companion/turn_table.py, 3-7 ms).
 """
 
 from __future__ import annotations
@@ -38,8 +39,9 @@ from collections import deque
 
 from common.angles import wrap_pi
 from companion import drivable
+from companion.turn_table import turn_table
 
-KIND_ENTRY, KIND_CRAB = "entry", "crab"
+KIND_ENTRY, KIND_CRAB, KIND_SOLVE = "entry", "crab", "solve"
 MIN_ENTRY_S = 0.001  # time left that one table entry is attempted in whatever its mean cost
 
 
@@ -50,14 +52,6 @@ class NotReadyTable(list):
 
 def table_key(v: float, w: float) -> tuple[float, float]:
     return (round(v, 9), round(w, 9))
-
-
-def smooth_table(raw: list[float], n: int, smooth_deg: int) -> list[float]:
-    """The circular moving average of DrivableReference._build, closed (n + 1 entries)."""
-    h = smooth_deg * n // 360
-    tab = [sum(raw[(k + j) % n] for j in range(-h, h + 1)) / (2 * h + 1) for k in range(n)]
-    tab.append(tab[0])
-    return tab
 
 
 class _TableJob:
@@ -77,7 +71,7 @@ class TableBuilder:
         self._queued: set = set()
         self._ready: dict[tuple[float, float], list[float]] = {}
         self._fallbacks: dict[tuple[float, float], NotReadyTable] = {}
-        self.cost = {KIND_ENTRY: 1e-3, KIND_CRAB: 5e-3}  # a unit's mean cost (s)
+        self.cost = {KIND_ENTRY: 1e-3, KIND_CRAB: 5e-3, KIND_SOLVE: 5e-3}  # a unit's mean cost (s)
         self.stats = {"entries": 0, "tables": 0, "crabs": 0, "fallback_calls": 0}
 
     # --- the queue ------------------------------------------------------------------------------
@@ -172,14 +166,24 @@ class TableBuilder:
             if done and t0 >= t_end:
                 break
             job = self._jobs[0]
-            if not isinstance(job, _TableJob):
+            if isinstance(job, _TableJob) and len(job.raw) == self.d.N_TABLE:
+                # its entries done: the table's solve at the heading's rate (companion/
+                # turn_table.py, 3-7 ms) runs alone, as a crab angle does, where it fits (or
+                # whenever asked with no room given: it must be done to be used)
+                if not done and (room_end is None or t0 + self.cost[KIND_SOLVE] <= room_end):
+                    self._timed(job, KIND_SOLVE)
+                    return 1
+                job = next((j for j in self._jobs if isinstance(j, _TableJob) and len(j.raw) < self.d.N_TABLE), None)
+                if job is None:
+                    break
+            elif not isinstance(job, _TableJob):
                 if self.cost[KIND_CRAB] > max_unit_s:
                     self._queued.discard(self._jobs.popleft()[3])
                     continue
                 if not done and room_end is not None and t0 + self.cost[KIND_CRAB] <= room_end:
                     self._timed(job, KIND_CRAB)
                     return 1  # this period's idle time is used
-                job = next((j for j in self._jobs if isinstance(j, _TableJob)), None)
+                job = next((j for j in self._jobs if isinstance(j, _TableJob) and len(j.raw) < self.d.N_TABLE), None)
                 if job is None:
                     break
             if t0 + self.cost[KIND_ENTRY] > deadline and (done or t0 + MIN_ENTRY_S > deadline):
@@ -210,14 +214,14 @@ class TableBuilder:
             self._queued.discard(job.key)
             d._table_for(job.v, job.w)
             return
-        c = 2.0 * math.pi * k / n
-        job.raw.append(wrap_pi(d.model.heading_for_course(c, job.v, job.w) - c))
-        self.stats["entries"] += 1
-        if len(job.raw) < n:
+        if k < n:
+            c = 2.0 * math.pi * k / n
+            job.raw.append(wrap_pi(d.model.heading_for_course(c, job.v, job.w) - c))
+            self.stats["entries"] += 1
             return
         self._jobs.remove(job)
         self._queued.discard(job.key)
-        self._ready[job.key] = smooth_table(job.raw, n, d.SMOOTH_DEG)
+        self._ready[job.key] = turn_table(job.raw, d.SMOOTH_DEG, job.v, job.w)
         self._fallbacks.clear()  # a nearer table may now exist
         d._table_for(job.v, job.w)  # hands it over (take) into the reference's own caches
         self.stats["tables"] += 1

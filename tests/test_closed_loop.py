@@ -45,18 +45,17 @@ def test_pid_baseline_converges_on_the_straight_line(straight):
     assert pid["completed"] and pid["converged"]
 
 
-def test_flct_settles_on_the_papers_circle(circle):
-    # On the ideal estimate of the sensed states (no lateral speed: no sideslip learning) it
-    # settles, but not within the paper's 12.5 s: 34.8 s measured, in the band for the last
-    # 2.9 s of the run (docs/reproduction.md). The sideslip adaptation costs that: the true
-    # sideslip is not a scale of the model's, and scaling it trades lateral error for heading
-    # (tail 2.1 mm / 0.94 deg); without it 27.1 s.
+def test_flct_settles_on_the_papers_circle_within_12_5_s(circle):
+    # On the ideal estimate of the sensed states (no lateral speed: no sideslip learning):
+    # 5.1 s measured, tail 0.5 mm / 0.24 deg, with the adaptation on or off. Before the
+    # drivable table was solved at the heading's own rate (companion/turn_table.py) the
+    # believed sideslip was 1-2 deg off where it changes fastest: 34.8 s (27.1 s off).
     m = circle["flct"]
     assert m["completed"] and m["converged"]
-    assert m["settling_time_s"] <= 36.0
-    assert m["lateral_rms_tail_m"] <= 0.003 and m["heading_rms_tail_deg"] < 1.0
+    assert m["settling_time_s"] <= 12.5
+    assert m["lateral_rms_tail_m"] <= 0.001 and m["heading_rms_tail_deg"] < 0.5
     base = metrics("paper_circle", controller="flct", sideslip_adapt="off")
-    assert base["settling_time_s"] <= 30.0
+    assert base["settling_time_s"] <= 12.5
     assert base["lateral_rms_m"] <= 0.005
     assert base["lateral_max_m"] <= 0.01
 
