@@ -54,8 +54,7 @@ class Companion(GuidedDriving):
         self.hold_time_while_idle = self.speedup > 1  # companion/scheduler.py says why
         self.events: list[tuple[float, str, str]] = []
         self._log_cb = log
-        self.armed = False
-        self._mode: modes.Mode = modes.HOLD
+        self.armed, self._mode = False, modes.HOLD  # _mode: a modes.Mode
         self.items: list[MissionItem] = []
         self.fixed_plan: MissionPlan | None = None
         self.plan: MissionPlan | None = None
@@ -77,6 +76,7 @@ class Companion(GuidedDriving):
             self.log.on_stop = lambda text: self._say(2, text)
         self.failsafes = build_failsafes(self, self._failsafe_event)
         getattr(hw, "report_devices_to", lambda *_: None)(self._say)  # a robot's (device_health.py)
+        self.core.suction.grip.say = lambda text: (self._log("warning", text), self._say(4, text))  # carried
         self.defer_preparation = False  # the real-time loop builds tables in its idle time (scheduler)
         self.tick_wall: list[float] = []  # wall time of each loop iteration start (bench)
         self._stop = False

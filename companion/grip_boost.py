@@ -27,7 +27,9 @@ docs/design.md):
 The boost only ever rises (a wall that gripped less once is not trusted again
 until the companion restarts) and nothing on the link can lower it: its parameters are
 config-only. The fan saturates at fan_max_rpm if b Ks dp_min is beyond it: the robot's limit,
-the safe state.
+the safe state. The operator is told: each rise of ANNOUNCE_STEP (and reaching the cap) is a
+STATUSTEXT of severity WARNING to the ground station and a warning event in the log, naming
+the evidence (``say``, wired by companion/app.py). The start-up floor is routine and is not.
 
 Measured (2-core machine, EKF, tau 1 s; docs/design.md): over the 21 shipped scenarios on the
 nominal plant the two low-passed signals peak at 0.097 and 10.6 mm/s; in the 37 runs that
@@ -41,6 +43,9 @@ from __future__ import annotations
 
 from common.messages import Health, StateEstimate
 from companion.params import Params
+
+
+ANNOUNCE_STEP = 0.1  # the operator hears of the boost at 1.1x, 1.2x, ... (and at its cap)
 
 
 class GripBoost:
@@ -58,6 +63,10 @@ class GripBoost:
         self._floor = 1.0  # the start-up floor now
         self._in_s = 0.0  # time spent inside grip_start_window_m since the floor was raised
         self._ramp_s: float | None = None  # time since the floor started down; None: held
+        #: told (text) each time the boost has risen by ANNOUNCE_STEP since last told: the
+        #: companion sends it to the ground station and logs it (companion/app.py)
+        self.say = None
+        self._told = 1.0
 
     def start(self) -> None:
         """A new path is about to be followed: its start-up turn gets the floor again."""
@@ -96,6 +105,12 @@ class GripBoost:
                 + p.grip_vy_gain * max(self._vy - p.grip_vy_ref_mps, 0.0) + creep)
         if want > self.boost:
             self.boost = min(want, p.grip_boost_max)
+            if self.say is not None and (self.boost >= self._told + ANNOUNCE_STEP
+                                         or self.boost >= p.grip_boost_max > self._told):
+                self._told = self.boost
+                why = ("tracks slip" if self._slip > p.grip_slip_ref else
+                       "sideslip" if self._vy > p.grip_vy_ref_mps else "creep off the path")
+                self.say(f"suction raised: grip boost {self.boost:.2f}x ({why} beyond the model)")
         return self.boost
 
     def _converge(self, dt: float, ey: float) -> None:

@@ -227,3 +227,34 @@ def test_start_up_floor_scales_the_setpoint_from_the_core_prepare():
     for name in ("grip_start_boost", "grip_start_window_m", "grip_start_settle_s",
                  "grip_start_ramp_s", "grip_creep_ref_m", "grip_creep_gain"):
         assert spec(name).config_only, name
+
+
+def test_the_boost_rising_is_told_in_steps_and_at_its_cap():
+    p = Params()
+    g = GripBoost(p)
+    said = []
+    g.say = said.append
+    t = _feed(g, 0.0, 500, slip=0.09)  # below the reference: nothing to tell
+    assert said == []
+    t = _feed(g, t, 1000, slip=0.3)  # toward 1 + 5 x 0.2, capped at 1.5, passing 1.1, 1.2, ...
+    boosts = [float(s.split("boost ")[1].split("x")[0]) for s in said]
+    assert boosts[0] == pytest.approx(1.1, abs=0.01)
+    assert all(b2 - b1 >= 0.1 - 0.01 for b1, b2 in zip(boosts[:-1], boosts[1:-1]))  # (2 decimals)
+    assert boosts[-1] == p.grip_boost_max and "tracks slip" in said[-1]
+    n = len(said)
+    _feed(g, t, 1000, slip=0.4)  # at the cap: said once, not every period
+    assert len(said) == n
+
+
+def test_a_companion_tells_the_ground_station_and_the_log_when_suction_is_raised():
+    from companion.app import Companion
+    from companion.mavlink.params_protocol import ParamStore
+    from sitl.companion_sim import SimHardware
+    p = Params()
+    app = Companion(ParamStore(p, None), SimHardware(p, 1.0, 1.0, 0.0), None)
+    texts = []
+    app.vehicle.statustext = lambda severity, text: texts.append((severity, text))
+    app.params_changed(p.replace(man_speed_mps=0.05))  # a rebuilt core keeps the boost and its voice
+    _feed(app.core.suction.grip, 0.0, 300, slip=0.2)
+    assert texts and texts[0][0] == 4 and texts[0][1].startswith("suction raised: grip boost 1.1")
+    assert any(lvl == "warning" and text == texts[0][1] for _, lvl, text in app.events)
