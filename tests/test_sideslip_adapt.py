@@ -90,7 +90,8 @@ def test_closed_loop_a_robot_off_the_belief_is_brought_back_to_its_path(name, pl
     """On the truth (the estimate's noise apart): a heavy robot on a slippery wall driving
     straight crabs far more than the model believes; a light one on the circle slides less
     in its turn. Adapting the sideslip halves the tail errors or better (measured off:
-    8.6 mm / 4.0 deg straight, 3.9 mm / 1.8 deg circle; on: 1.8 mm / 0.84 deg, 1.7 mm / 0.77 deg).
+    8.6 mm / 4.0 deg straight, 3.4 mm / 1.59 deg circle; on: 1.8 mm / 0.84 deg, 1.1 mm / 0.55 deg;
+    the circle's with the table at the heading's own rate, companion/turn_table.py).
     The grip boost's start-up floor is off here: the adaptation alone is under test. With it
     the heavy robot converges without the overshoot its crab is learnt from fastest, and its
     heading tail is 1.6 deg (docs/design.md)."""
