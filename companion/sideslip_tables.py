@@ -168,9 +168,10 @@ class TableBuilder:
             job = self._jobs[0]
             if isinstance(job, _TableJob) and len(job.raw) == self.d.N_TABLE:
                 # its entries done: the table's solve at the heading's rate (companion/
-                # turn_table.py, 3-7 ms) runs alone, as a crab angle does, where it fits (or
-                # whenever asked with no room given: it must be done to be used)
-                if not done and (room_end is None or t0 + self.cost[KIND_SOLVE] <= room_end):
+                # turn_table.py, 3-7 ms) runs alone, as a crab angle does, where it fits: in
+                # this period's idle time, or with none given before the deadline
+                end = room_end if room_end is not None else deadline
+                if not done and t0 + self.cost[KIND_SOLVE] <= end:
                     self._timed(job, KIND_SOLVE)
                     return 1
                 job = next((j for j in self._jobs if isinstance(j, _TableJob) and len(j.raw) < self.d.N_TABLE), None)

@@ -17,9 +17,10 @@ So the table is solved again at the heading's own rate, taking the centre-of-rot
 the model gave at each heading as independent of the yaw rate: offset(c) = -atan(s0(c +
 offset(c)) w (1 + offset'(c)) / v), solved on the 180 entries by Newton's method. Measured on the paper circle's and exp_curve_006's
 tables against re-solving the whole skid model at the new rate six times over (~0.6 s a
-table): within 0.10 deg, 0.04 deg RMS, for a cost of about a millisecond (numpy) instead of
-five times the model's. The +-SMOOTH_DEG circular moving average rounds the kinks of dp_min
-as before (DrivableReference._build says why), on the solution.
+table): within 0.18 deg, 0.05 deg RMS, for 3-7 ms a table (this 2-core machine under load)
+instead of five times the model's. The +-SMOOTH_DEG circular moving average rounds the kinks
+of dp_min as before (DrivableReference._build says why), on the solution. Should Newton not
+converge, the table solved at w is kept (the behaviour before).
 """
 
 from __future__ import annotations
@@ -57,6 +58,9 @@ def turn_table(raw: list[float], smooth_deg: int, v: float, w: float) -> list[fl
     machine under a campaign's load), 3-5 steps."""
     n = len(raw)
     off0 = np.asarray(raw, dtype=float)
+    h = smooth_deg * n // 360
+    if w == 0.0 or v <= 0.0:  # no turn: nothing turns faster or slower
+        return _closed(circular_mean(off0, h))
     course = 2.0 * math.pi * np.arange(n) / n
     # s0 at the headings the model solved at (course + offset), interpolated periodically
     s0 = np.tan(-off0) * v / w
@@ -85,7 +89,12 @@ def turn_table(raw: list[float], smooth_deg: int, v: float, w: float) -> list[fl
         delta = splinalg.spsolve(jac, np.arctan(x) * -1.0 - tab)
         tab = tab + delta
         if float(np.max(np.abs(delta))) < TOL_RAD:
-            break
-    out = [float(x) for x in circular_mean(tab, smooth_deg * n // 360)]
+            return _closed(circular_mean(tab, h))
+    # not converged (never seen on the shipped scenarios; 3-5 steps): the table solved at w
+    return _closed(circular_mean(off0, h))
+
+
+def _closed(tab: np.ndarray) -> list[float]:
+    out = [float(x) for x in tab]
     out.append(out[0])
     return out

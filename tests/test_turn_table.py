@@ -60,7 +60,7 @@ def test_the_table_satisfies_the_sideslip_at_its_own_rate(w):
 def test_the_papers_circle_table_agrees_with_the_model_solved_at_the_new_rate():
     # The approximation (s0 taken independent of the yaw rate) against re-solving the whole
     # skid model at each entry's own rate w (1 + offset'), smoothed alike: within 0.25 deg
-    # (0.10 measured against six such passes).
+    # (0.18 deg, 0.05 RMS, measured against six such passes).
     model = RobotModel(scenario.load("paper_circle").make_params())
     v, w = 0.075, 0.2
     tab = np.array(DrivableReference(model)._build(v, w)[:-1])
@@ -72,3 +72,27 @@ def test_the_papers_circle_table_agrees_with_the_model_solved_at_the_new_rate():
     # the table solved at w alone is 1-2 deg away from it
     at_w = [wrap_pi(model.heading_for_course(2 * math.pi * k / N, v, w) - 2 * math.pi * k / N) for k in range(N)]
     assert np.max(np.abs(circular_mean(np.array(at_w), h) - tab)) > math.radians(1.0)
+
+
+def test_no_turn_leaves_the_smoothed_offsets():
+    raw = [0.01 * math.sin(2 * math.pi * k / N) for k in range(N)]
+    assert turn_table(raw, 12, 0.075, 0.0)[:-1] == pytest.approx(list(circular_mean(np.array(raw), 6)), abs=1e-15)
+
+
+def test_the_builder_solves_a_table_only_where_its_cost_fits():
+    # the last unit of a table (its solve, 3-7 ms) waits for a period with room for it, as a
+    # crab angle does: the scheduler's later calls in a period give no room and a short deadline
+    import time
+    from companion.sideslip_tables import TableBuilder
+    from companion.params import Params
+    from mission.reference import Arc, Pose, ReferenceTrajectory
+    d = DrivableReference(RobotModel(Params()))
+    b = d.pending = TableBuilder(d)
+    b.enqueue(ReferenceTrajectory(Pose(2.0, 2.0, 0.0), [Arc(0.2345, 360.0, 0.05)]))  # a table no other test builds
+    while len(b._jobs[0].raw) < N:
+        b.work(time.perf_counter() + 1.0, slice_s=1.0)
+    assert b.busy and b.stats["tables"] == 0
+    now = time.perf_counter()
+    assert b.work(now + 0.0005, room_end=None) == 0 and b.stats["tables"] == 0  # no room: waits
+    assert b.work(time.perf_counter() + 1.0, room_end=time.perf_counter() + 1.0) == 1
+    assert b.stats["tables"] == 1 and not b.busy
