@@ -100,8 +100,9 @@ class DrivableReference:
         # dp_min switches between its conditions with kinks, and so does the sideslip at
         # the set-point pressure; the real pressure lags the set-point and rounds them. A
         # +-SMOOTH_DEG circular moving average keeps the heading reference's rate free of
-        # steps (a 0.07 rad/s step at a kink set the robot oscillating). The table is then
-        # solved at the rate the heading reference turns (companion/turn_table.py).
+        # steps (a 0.07 rad/s step at a kink set the robot oscillating). turn_table solves the
+        # offsets again at the rate the heading reference turns, then smooths them
+        # (companion/turn_table.py).
         return turn_table(raw, self.SMOOTH_DEG, v, w)
 
     def prepare(self, trajectory) -> None:

@@ -28,7 +28,7 @@ thread would share the interpreter (the GIL) with the loop and take it at its ow
 numpy would mean rewriting the nested Newton solutions of companion/skid.py and model.py,
 no longer bit for bit the scalar code every run's metrics come from. A crab angle (one
 call, 4-5 ms) takes a period's idle time of its own, and so does a table's last step, its
-solution at the heading's own rate (companion/turn_table.py, 3-7 ms).
+solution at the heading's own rate (companion/turn_table.py, 1.5-2.7 ms idle, 6.7 ms loaded).
 """
 
 from __future__ import annotations
@@ -168,13 +168,13 @@ class TableBuilder:
             job = self._jobs[0]
             if isinstance(job, _TableJob) and len(job.raw) == self.d.N_TABLE:
                 # its entries done: the table's solve at the heading's rate (companion/
-                # turn_table.py, 3-7 ms) runs alone, as a crab angle does, where it fits: in
+                # turn_table.py, 2-7 ms) runs alone, as a crab angle does, where it fits: in
                 # this period's idle time, or with none given before the deadline
                 end = room_end if room_end is not None else deadline
                 if not done and t0 + self.cost[KIND_SOLVE] <= end:
                     self._timed(job, KIND_SOLVE)
                     return 1
-                job = next((j for j in self._jobs if isinstance(j, _TableJob) and len(j.raw) < self.d.N_TABLE), None)
+                job = self._next_entry_job()
                 if job is None:
                     break
             elif not isinstance(job, _TableJob):
@@ -184,7 +184,7 @@ class TableBuilder:
                 if not done and room_end is not None and t0 + self.cost[KIND_CRAB] <= room_end:
                     self._timed(job, KIND_CRAB)
                     return 1  # this period's idle time is used
-                job = next((j for j in self._jobs if isinstance(j, _TableJob) and len(j.raw) < self.d.N_TABLE), None)
+                job = self._next_entry_job()
                 if job is None:
                     break
             if t0 + self.cost[KIND_ENTRY] > deadline and (done or t0 + MIN_ENTRY_S > deadline):
@@ -192,6 +192,10 @@ class TableBuilder:
             self._timed(job, KIND_ENTRY)
             done += 1
         return done
+
+    def _next_entry_job(self):
+        """The first queued table with an entry still to compute, or None."""
+        return next((j for j in self._jobs if isinstance(j, _TableJob) and len(j.raw) < self.d.N_TABLE), None)
 
     def _timed(self, job, kind: str) -> None:
         """One unit; its cost is the thread's CPU time (another process taking the CPU

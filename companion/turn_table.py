@@ -13,14 +13,15 @@ heading, 2-3 mm of lateral error, and the heading tail (the drivable reference m
 truth) of the nominal paper circle on the truth was 0.75 deg with the adaptation off, its
 settling 27 s.
 
-So the table is solved again at the heading's own rate, taking the centre-of-rotation shift s0
-the model gave at each heading as independent of the yaw rate: offset(c) = -atan(s0(c +
-offset(c)) w (1 + offset'(c)) / v), solved on the 180 entries by Newton's method. Measured on the paper circle's and exp_curve_006's
-tables against re-solving the whole skid model at the new rate six times over (~0.6 s a
-table): within 0.18 deg, 0.05 deg RMS, for 3-7 ms a table (this 2-core machine under load)
-instead of five times the model's. The +-SMOOTH_DEG circular moving average rounds the kinks
-of dp_min as before (DrivableReference._build says why), on the solution. Should Newton not
-converge, the table solved at w is kept (the behaviour before).
+So the table is solved again at the heading's own rate, taking the centre-of-rotation shift
+s0 the model gave at each heading as independent of the yaw rate: offset(c) = -atan(s0(c +
+offset(c)) w (1 + offset'(c)) / v), solved on the 180 entries by Newton's method. Measured
+on the paper circle's and exp_curve_006's tables against re-solving the whole skid model at
+the new rate six times over (each pass as dear as building the table): within 0.18 deg,
+0.05 deg RMS, for 1.5-2.7 ms a table on this 2-core machine idle (6.7 ms under a campaign's
+load). The +-SMOOTH_DEG circular moving average rounds the kinks of dp_min as before
+(DrivableReference._build says why), on the solution. Should Newton not converge, the table
+solved at w is kept (the behaviour before).
 """
 
 from __future__ import annotations
@@ -54,8 +55,9 @@ def turn_table(raw: list[float], smooth_deg: int, v: float, w: float) -> list[fl
     D the central difference in course. A plain iteration T <- g(T) diverges (the slope
     term's gain reaches |s0 w / v| n / (2 pi), about 6 on the paper circle, on the finest
     ripple), so Newton's method: its Jacobian is cyclic tridiagonal, a sparse solve a step
-    (scipy's SuperLU, ~0.3 ms for 180 entries; a dense one cost 10-25 ms on this 2-core
-    machine under a campaign's load), 3-5 steps."""
+    (scipy's SuperLU, 0.12-0.22 ms for 180 entries on this 2-core machine idle; a dense
+    product and solve cost 10-25 ms each under a campaign's load), 4-5 steps on the shipped
+    circles."""
     n = len(raw)
     off0 = np.asarray(raw, dtype=float)
     h = smooth_deg * n // 360

@@ -170,7 +170,6 @@ if not HAVE_NUMBA:  # the numpy form (estimator/jit.py)
         return P
 
 
-
 if blas.LIBRARY is not None:  # F, F P F^T and the close in one call, numpy's BLAS inside (estimator/blas.py)
     @njit(cache=True)
     def _covariance_blas(x, P, lag, k, vy_tau_s, slip_tau_s, yb_tau_s, ss_k, has_ss, rv, vy_var, c):
