@@ -4,7 +4,7 @@
     .venv/bin/python bench/bench_ekf.py --replay ROOT [--scenarios NAME ...]
 
 Kinematic truth (no slip, no sideslip: KINEMATIC_EST). Says which kernels run (numba,
-numpy's BLAS inside them: estimator/jit.py, estimator/blas.py). Prints microseconds per tick
+numpy's BLAS inside them: common/jit.py, estimator/blas.py). Prints microseconds per tick
 (update() of what arrived + predict() + estimate()), the cost of a predict and of each update
 kind, the worst tick, and position/heading RMSE and pose NEES at the defaults (full sensor
 models). --filterpy adds filterpy's own calls against the estimator's where it does not use
@@ -36,7 +36,7 @@ from common.messages import (EncoderMeasurement, ImuMeasurement, PressureMeasure
                                 StateEstimate, UwbMeasurement)
 from estimator import blas  # noqa: E402
 from estimator.ekf import IPSI, IW, IX, IY, IYB, NX, Estimator, jacobian_f  # noqa: E402
-from estimator.jit import HAVE_NUMBA  # noqa: E402
+from common.jit import HAVE_NUMBA  # noqa: E402
 from common.angles import wrap_pi  # noqa: E402
 from estimator.process import predict_state, process_noise, vy_variance  # noqa: E402
 from sitl.sensors import SensorSuite  # noqa: E402
@@ -337,7 +337,7 @@ def main() -> None:
         for name, (ours, fp, diff) in filterpy_vs_ours().items():
             print(f"{name:48s} ours {ours:6.1f} us  filterpy {fp:6.1f} us  max |diff| {diff:.1e}")
     mic = micro()
-    print(f"kernels: numba {HAVE_NUMBA}, numpy's BLAS inside them {blas.AVAILABLE} (estimator/jit.py, blas.py)")
+    print(f"kernels: numba {HAVE_NUMBA}, numpy's BLAS inside them {blas.AVAILABLE} (common/jit.py, blas.py)")
     for name, dt in mic.items():
         print(f"{name:40s} {dt * 1e6:7.1f} us")
     pu = mic[f"ekf.predict ({NX} states)"] + mic["IMU update (gyro + yaw + gravity)"]

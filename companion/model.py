@@ -58,6 +58,7 @@ class RobotModel:
         # Mean distance of the seal's centre line (a rectangle (l1 + d) x (l2 + d)) from the
         # centre: the lever arm of the seal's friction when the robot turns in place.
         self.seal_radius = _rect_mean_radius(p.l1 + p.d, p.l2 + p.d)
+        skid.warm()  # the compiled skid turn loaded now, not inside the first turning tick
 
     # --- adsorption (section 2) ------------------------------------------------------------
     def chamber_force(self, dp: float) -> float:
@@ -131,14 +132,11 @@ class RobotModel:
         # brakes hard in a turn: each track's own linear load (load_gradients) does not.
         c1, c2 = self.load_gradients(psi, fn1, fn2)
         f_base = self.G * self.cos_g * math.cos(psi) + self.m * v * w
-        for _ in range(iters):
-            a1, _ = skid.slip_length_for_force(f1, s0, fn1, w, self.mu, self.l, a1, TRACTION_USE_MAX, newton, c1)
-            a2, _ = skid.slip_length_for_force(f2, s0, fn2, w, self.mu, self.l, a2, TRACTION_USE_MAX, newton, c2)
-            dy = self.seal_drag(dp, v, w, s0 * w)[1]
-            s0 = skid.s0_for_lateral_force(f_base + dy, a1, a2, fn1, fn2, w, self.mu_t, self.l, s0, newton, c1, c2)
-        _, fy1, mz1 = skid.track_forces(a1, s0, fn1, w, self.mu, self.mu_t, self.l, c1)
-        _, fy2, mz2 = skid.track_forces(a2, s0, fn2, w, self.mu, self.mu_t, self.l, c2)
-        return s0, a1, a2, fy1 + fy2, mz1 + mz2
+        # all floats: one compiled form of the kernel (an int would compile another mid-flight)
+        return skid.turn_balance(float(f1), float(f2), float(s0), float(a1), float(a2), float(fn1), float(fn2),
+                                 float(c1), float(c2), float(w), float(self.mu), float(self.mu_t), float(self.l),
+                                 TRACTION_USE_MAX, float(f_base), float(v), float(self.seal_force(dp)),
+                                 float(self.mu_delta_t), float(self.seal_radius * w), int(iters), int(newton))
 
     def load_gradients(self, psi: float, fn1: float, fn2: float) -> tuple[float, float]:
         """(c1, c2) in 1/m: each track's load along it is F_Nk (1 + c_k x) / l. The in-plane

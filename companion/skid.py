@@ -23,15 +23,14 @@ from __future__ import annotations
 
 import math
 
+from common.jit import HAVE_NUMBA, njit
 
-def _bracket_asinh(a: float, lo: float, hi: float) -> float:
-    """a * [asinh(u / |a|)]_lo^hi, continuous at a = 0 (-> 0)."""
-    aa = abs(a)
-    if aa < 1e-12:
-        return 0.0
-    return a * (math.asinh(hi / aa) - math.asinh(lo / aa))
+# numba's disk cache keys each kernel on this file; no fastmath, so each kernel does the same
+# IEEE operations in the same order as its plain-Python form (the same numbers to the bit).
+_JIT = {"cache": True}
 
 
+@njit(**_JIT)
 def _prims(a: float, u: float) -> tuple[float, float, float, float]:
     """(a asinh(u/|a|), R, P2, P3) at u, R = sqrt(a^2 + u^2): the primitives of a/R, u/R,
     u^2/R and u^3/R in u; their a -> 0 limits at |a| < 1e-12."""
@@ -44,6 +43,7 @@ def _prims(a: float, u: float) -> tuple[float, float, float, float]:
     return a * ash, r, 0.5 * (u * r - a * a * ash), (u * u - 2.0 * a * a) * r / 3.0
 
 
+@njit(**_JIT)
 def track_forces(a: float, s0: float, fn: float, w: float, mu: float, mu_t: float,
                  l: float, c: float = 0.0) -> tuple[float, float, float]:
     """(F_x, F_y, M_z) of one track in a skid turn at yaw rate w (rad/s, nonzero), slip
@@ -67,6 +67,7 @@ def track_forces(a: float, s0: float, fn: float, w: float, mu: float, mu_t: floa
     return fx, fy, mz
 
 
+@njit(**_JIT)
 def slip_length_for_force(force: float, s0: float, fn: float, w: float, mu: float,
                           l: float, a0: float = 0.0, use_max: float = 0.95,
                           iters: int = 8, c: float = 0.0) -> tuple[float, bool]:
@@ -126,6 +127,25 @@ def slip_length_for_force(force: float, s0: float, fn: float, w: float, mu: floa
     return sign * x, sat
 
 
+@njit(**_JIT)
+def _lateral_force_slope(a: float, fn: float, c: float, s0: float, sg: float, mu_t: float,
+                         l: float) -> tuple[float, float]:
+    """(F_y, dF_y/ds0) of one loaded track (fn > 0) at shift s0: s0_for_lateral_force's
+    Newton terms."""
+    half = 0.5 * l
+    k = -mu_t * fn * sg / l
+    lo, hi = s0 - half, s0 + half
+    _, r_lo, p2_lo, _ = _prims(a, lo)
+    _, r_hi, p2_hi, _ = _prims(a, hi)
+    A = 1.0 - c * s0
+    g = k * (A * (r_hi - r_lo) + c * (p2_hi - p2_lo))
+    # d/ds0: the weight at each end is 1 + c x, x = +-l/2; dA/ds0 = -c
+    t_hi = hi / r_hi if r_hi > 0 else 1.0
+    t_lo = lo / r_lo if r_lo > 0 else -1.0
+    return g, k * (t_hi * (1.0 + c * half) - t_lo * (1.0 - c * half) - c * (r_hi - r_lo))
+
+
+@njit(**_JIT)
 def s0_for_lateral_force(f_req: float, a1: float, a2: float, fn1: float, fn2: float, w: float,
                          mu_t: float, l: float, s0_init: float = 0.0,
                          iters: int = 8, c1: float = 0.0, c2: float = 0.0) -> float:
@@ -138,19 +158,14 @@ def s0_for_lateral_force(f_req: float, a1: float, a2: float, fn1: float, fn2: fl
     s0 = max(min(s0_init, half), -half)
     for _ in range(iters):
         g, dg = -f_req, 0.0
-        for a, fn, c in ((a1, fn1, c1), (a2, fn2, c2)):
-            if fn <= 0.0:
-                continue
-            k = -mu_t * fn * sg / l
-            lo, hi = s0 - half, s0 + half
-            _, r_lo, p2_lo, _ = _prims(a, lo)
-            _, r_hi, p2_hi, _ = _prims(a, hi)
-            A = 1.0 - c * s0
-            g += k * (A * (r_hi - r_lo) + c * (p2_hi - p2_lo))
-            # d/ds0: the weight at each end is 1 + c x, x = +-l/2; dA/ds0 = -c
-            t_hi = hi / r_hi if r_hi > 0 else 1.0
-            t_lo = lo / r_lo if r_lo > 0 else -1.0
-            dg += k * (t_hi * (1.0 + c * half) - t_lo * (1.0 - c * half) - c * (r_hi - r_lo))
+        if fn1 > 0.0:
+            g1, dg1 = _lateral_force_slope(a1, fn1, c1, s0, sg, mu_t, l)
+            g += g1
+            dg += dg1
+        if fn2 > 0.0:
+            g2, dg2 = _lateral_force_slope(a2, fn2, c2, s0, sg, mu_t, l)
+            g += g2
+            dg += dg2
         if dg == 0.0:
             break
         step = g / dg
@@ -160,3 +175,44 @@ def s0_for_lateral_force(f_req: float, a1: float, a2: float, fn1: float, fn2: fl
             break
         s0 = s0_new
     return s0
+
+
+@njit(**_JIT)
+def turn_balance(f1: float, f2: float, s0: float, a1: float, a2: float, fn1: float, fn2: float,
+                 c1: float, c2: float, w: float, mu: float, mu_t: float, l: float,
+                 use_max: float, f_base: float, v: float, seal_fn: float, seal_mu_t: float,
+                 seal_wr: float, iters: int, newton: int) -> tuple[float, float, float, float, float]:
+    """(s0, a1, a2, F_y, M_z) of a steady skid turn at yaw rate w (nonzero) with the tracks
+    (loads fn1, fn2 > 0 in sum, gradients c1, c2) delivering f1, f2: ``iters`` rounds of the
+    slip lengths a_k for those forces, then the shift s0 at which the tracks' lateral friction
+    holds f_base (N, the in-plane gravity's lateral part and the centripetal force) plus the
+    seal's lateral drag at vy = s0 w, from the warm start (s0, a1, a2); F_y and M_z of both
+    tracks at the result. One compiled call for RobotModel.skid_turn, which says what each
+    term is: its five calls a round from Python cost more than their arithmetic. The seal's
+    drag is RobotModel.seal_drag's lateral part, the same operations in the same order:
+    seal_mu_t (seal_fn / sqrt(v^2 + vy^2 + seal_wr^2 + 1e-6)) vy, seal_wr the ring's mean
+    radius times w (tests/test_skid.py holds the two together)."""
+    for _ in range(iters):
+        a1 = slip_length_for_force(f1, s0, fn1, w, mu, l, a1, use_max, newton, c1)[0]
+        a2 = slip_length_for_force(f2, s0, fn2, w, mu, l, a2, use_max, newton, c2)[0]
+        vy = s0 * w
+        dy = seal_mu_t * (seal_fn / math.sqrt(v * v + vy * vy + seal_wr * seal_wr + 1e-6)) * vy
+        s0 = s0_for_lateral_force(f_base + dy, a1, a2, fn1, fn2, w, mu_t, l, s0, newton, c1, c2)
+    _, fy1, mz1 = track_forces(a1, s0, fn1, w, mu, mu_t, l, c1)
+    _, fy2, mz2 = track_forces(a2, s0, fn2, w, mu, mu_t, l, c2)
+    return s0, a1, a2, fy1 + fy2, mz1 + mz2
+
+
+_WARM: list[bool] = []  # turn_balance has run once in this process
+
+
+def warm() -> None:
+    """Run turn_balance once in this process (numba compiles it, or loads it from its disk
+    cache: 0.4 s from the cache on this 2-core box), so that the first turning tick does not
+    stall the loop for it. A no-op after the first call, and without numba."""
+    if _WARM:
+        return
+    _WARM.append(True)
+    if HAVE_NUMBA:
+        turn_balance(3.0, 5.0, 0.01, 0.0, 0.0, 20.0, 25.0, 0.0, 0.0, 0.2, 0.6, 0.4, 0.28, 0.95, 3.0,
+                     0.075, 5.0, 0.3, 0.02, 1, 3)

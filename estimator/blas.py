@@ -29,7 +29,7 @@ import sys
 
 import numpy as np
 
-from estimator.jit import HAVE_NUMBA, njit
+from common.jit import HAVE_NUMBA, njit
 
 AVAILABLE = False  # set by check()
 _ROW, NO, TR = 101, 111, 112  # CblasRowMajor, CblasNoTrans, CblasTrans

@@ -31,7 +31,7 @@ from estimator.aid_sources.pressure import PressureGauge
 from estimator.aid_sources.uwb import UwbAiding, h_uwb_vel, jacobian_uwb_vel  # noqa: F401
 from estimator.filter import UnicycleEKF
 from estimator.horizon import DelayBuffer
-from estimator.jit import HAVE_NUMBA
+from common.jit import HAVE_NUMBA
 from estimator.monitors import GyroCheck, GyroFailCheck, OdometryCheck, health
 from estimator.output import carry_kernel, output_covariance, record_row
 from estimator.params import resolve
@@ -257,7 +257,7 @@ _WARM: list[bool] = []  # the kernels have run once in this process
 
 
 def _warm_kernels() -> None:
-    """Run the numba kernels once (estimator/jit.py), on a throwaway estimator, when the first
+    """Run the numba kernels once (common/jit.py), on a throwaway estimator, when the first
     one is built: numba compiles a kernel on its first call (or loads it from its disk
     cache), which would otherwise happen inside the first control tick (measured on this
     2-core box, loaded: 4.5-6.2 s cold, 0.25 s from the cache)."""

@@ -18,7 +18,7 @@ row, this 2-core box): fuse_scalar 13.5 us (numpy) -> 7.1 us (kernels between nd
 -> 3.0 us (one call), 3.5 calls a 100 Hz tick; fuse_vector (UWB position, 0.5 a tick)
 16.3 -> 12.8 -> 6.9 us.
 
-numba's disk cache (cache=True) keys each kernel on this file. Without numba (estimator/jit.py)
+numba's disk cache (cache=True) keys each kernel on this file. Without numba (common/jit.py)
 the array loops are their numpy forms.
 """
 
@@ -30,7 +30,7 @@ import numpy as np
 
 from common.angles import wrap_pi
 from estimator.blas import LIBRARY
-from estimator.jit import HAVE_NUMBA, njit
+from common.jit import HAVE_NUMBA, njit
 
 _JIT = {"cache": True}  # no fastmath: bit-identical to the numpy forms
 _TWO_PI = 2.0 * math.pi

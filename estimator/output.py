@@ -23,7 +23,7 @@ import numpy as np
 from common.messages import EncoderMeasurement, ImuMeasurement
 from estimator import blas
 from estimator.aid_sources.encoders import EncoderAiding
-from estimator.jit import HAVE_NUMBA, njit
+from common.jit import HAVE_NUMBA, njit
 from estimator.process import (IB, IPSI, IS, IV, IVY, IW, IX, IY, IYB, NX, SS_OFF, advance_pose, noise_constants,
                                output_jacobian, output_jacobian_kernel, predict_state, process_noise, slow_noise)
 from estimator.sideslip import SideslipModel, vy_of
@@ -162,7 +162,7 @@ def _close(A, lag, rv, vy_var, c):
     return out
 
 
-if not HAVE_NUMBA:  # the numpy form (estimator/jit.py)
+if not HAVE_NUMBA:  # the numpy form (common/jit.py)
     def _close(A, lag, rv, vy_var, c):  # noqa: F811
         A += np.diag(_out_noise(lag, rv, vy_var, c))
         P = A + A.T
@@ -176,7 +176,7 @@ if blas.LIBRARY is not None:  # F, F P F^T and the close in one call, numpy's BL
         F = output_jacobian_kernel(x, lag, k, vy_tau_s, slip_tau_s, yb_tau_s, ss_k, has_ss)
         return _close(blas.gemm(blas.gemm(F, P, blas.NO), F, blas.TR), lag, rv, vy_var, c)
 
-if not HAVE_NUMBA:  # plain Python (estimator/jit.py): a list indexes faster than an array, its floats compute faster
+if not HAVE_NUMBA:  # plain Python (common/jit.py): a list indexes faster than an array, its floats compute faster
     _carry_rows = carry_kernel
 
     def carry_kernel(x, t_h, t_end, rows, *rest):  # noqa: F811

@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from estimator.jit import HAVE_NUMBA, njit
+from common.jit import HAVE_NUMBA, njit
 from estimator.sideslip import SideslipModel, grad_of, vy_of
 
 NX = 9
@@ -138,7 +138,7 @@ def predict_kernel(x, dt, vy_tau_s, slip_tau_s, yb_tau_s, k, has_ss, wrap):
     return out, F
 
 
-if not HAVE_NUMBA:  # plain Python (estimator/jit.py): the state as a list of floats, faster than numpy scalars
+if not HAVE_NUMBA:  # plain Python (common/jit.py): the state as a list of floats, faster than numpy scalars
     _predict_floats = predict_kernel
 
     def predict_kernel(x, *rest):  # noqa: F811

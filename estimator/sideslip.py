@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from estimator.jit import njit
+from common.jit import njit
 
 
 class SideslipModel:

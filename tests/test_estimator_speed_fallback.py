@@ -1,4 +1,4 @@
-"""The estimator without numba (estimator/jit.py): numba is an extra, not a base dependency,
+"""The estimator without numba (common/jit.py): numba is an extra, not a base dependency,
 so a robot installed without it runs the kernels as their plain Python and numpy forms.
 Those must give the very numbers the jitted kernels give: the same runs (a gyro failing, a
 UWB outlier burst with position resets and late fixes) in a subprocess where numba cannot be
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from estimator.jit import HAVE_NUMBA
+from common.jit import HAVE_NUMBA
 from sitl.sensors import Fault
 from test_ekf import simulate
 
@@ -39,7 +39,7 @@ def digests() -> list[list]:
 def test_without_numba_the_same_numbers():
     code = ("import json, sys; sys.modules['numba'] = None; "
             f"sys.path[:0] = [{str(ROOT)!r}, {str(ROOT / 'tests')!r}]; "
-            "import estimator.jit as j; assert not j.HAVE_NUMBA; "
+            "import common.jit as j; assert not j.HAVE_NUMBA; "
             "import test_estimator_speed_fallback as t; print(json.dumps(t.digests()))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert done.returncode == 0, done.stderr

@@ -101,3 +101,43 @@ def test_s0_balances_the_lateral_force():
                  + track_forces(-0.03, s0, 60.0, w, MU, MU_T, L)[1])
         assert total == pytest.approx(f, abs=1e-6)
         assert abs(s0) < L / 2
+
+
+def _skid_turn_in_python(mdl, psi, v, w, dp, f1, f2, s0, a1, a2, iters, newton):
+    """RobotModel.skid_turn as it was written before turn_balance: the public functions one by
+    one from Python, the seal's drag from RobotModel.seal_drag itself."""
+    from companion import skid
+    fn1, fn2 = (max(f, 0.0) for f in mdl.normal_loads(dp, psi))
+    c1, c2 = mdl.load_gradients(psi, fn1, fn2)
+    f_base = mdl.G * mdl.cos_g * math.cos(psi) + mdl.m * v * w
+    for _ in range(iters):
+        a1, _ = skid.slip_length_for_force(f1, s0, fn1, w, mdl.mu, mdl.l, a1, 0.95, newton, c1)
+        a2, _ = skid.slip_length_for_force(f2, s0, fn2, w, mdl.mu, mdl.l, a2, 0.95, newton, c2)
+        dy = mdl.seal_drag(dp, v, w, s0 * w)[1]
+        s0 = skid.s0_for_lateral_force(f_base + dy, a1, a2, fn1, fn2, w, mdl.mu_t, mdl.l, s0, newton, c1, c2)
+    _, fy1, mz1 = skid.track_forces(a1, s0, fn1, w, mdl.mu, mdl.mu_t, mdl.l, c1)
+    _, fy2, mz2 = skid.track_forces(a2, s0, fn2, w, mdl.mu, mdl.mu_t, mdl.l, c2)
+    return s0, a1, a2, fy1 + fy2, mz1 + mz2
+
+
+@pytest.mark.parametrize("psi, v, w, f1, f2, iters, newton", [
+    (0.3, 0.075, 0.2, 3.0, 5.0, 1, 3), (-2.0, 0.1, -0.4, -4.0, 9.0, 2, 8), (1.5, 0.0, 1.0, -6.0, 6.0, 2, 4),
+    (3.0, 0.06, 0.16, 12.0, -2.0, 3, 8)])
+def test_the_compiled_skid_turn_is_the_python_one_to_the_bit(psi, v, w, f1, f2, iters, newton):
+    """turn_balance (one compiled call) gives what the five functions and seal_drag give from
+    Python, to the bit: the seal's lateral drag written inside it is seal_drag's, and numba
+    (no fastmath) does the same IEEE operations. Its plain-Python form too (no numba)."""
+    from companion import skid
+    from companion.model import RobotModel
+    from companion.params import Params
+    mdl = RobotModel(Params())
+    s0 = mdl.s0_balance(psi, v, w, sum(mdl.normal_loads(1500.0, psi)))
+    want = _skid_turn_in_python(mdl, psi, v, w, 1500.0, f1, f2, s0, 0.0, 0.0, iters, newton)
+    assert mdl.skid_turn(psi, v, w, 1500.0, f1, f2, s0, 0.0, 0.0, iters, newton) == want
+    assert mdl.skid_turn(psi, v, w, 1500.0, f1, f2, None, 0.0, 0.0, iters, newton) == want
+    fn1, fn2 = (max(f, 0.0) for f in mdl.normal_loads(1500.0, psi))
+    c1, c2 = mdl.load_gradients(psi, fn1, fn2)
+    args = (f1, f2, s0, 0.0, 0.0, fn1, fn2, c1, c2, w, mdl.mu, mdl.mu_t, mdl.l, 0.95,
+            mdl.G * mdl.cos_g * math.cos(psi) + mdl.m * v * w, v, mdl.seal_force(1500.0), mdl.mu_delta_t,
+            mdl.seal_radius * w, iters, newton)
+    assert getattr(skid.turn_balance, "py_func", skid.turn_balance)(*args) == want

@@ -1,4 +1,4 @@
-"""numba's njit for the estimator's kernels, where numba is installed.
+"""numba's njit for the compiled kernels (estimator, controller), where numba is installed.
 
 numba comes with the [sitl] and [test] extras (pyproject.toml), not with the base
 dependencies a robot may be installed with. Without it the kernels run as the plain Python
