@@ -6,9 +6,10 @@ One tick is ODriveTracks.measurements(0.0) then set_speeds(...), RobotHardware's
 frame waiting read and decoded (encoder estimates of both axes every 10 ms,
 heartbeats every 100 ms), two Set_Input_Vel frames out. Two buses:
   virtual    python-can's in-process bus, the emulated axes behind a BusBridge;
-  slcan      python-can's slcan interface on a pseudo-terminal, SlcanAdapter and the emulated
-             axes on the master side; once as open_can opens it (pyserial read timeout 1 ms,
-             python-can's default), once with timeout=0 (non-blocking reads).
+  slcan      an SLCAN bus on a pseudo-terminal, SlcanAdapter and the emulated axes on the
+             master side: python-can's own slcan interface with its default pyserial read
+             timeout (1 ms) and with timeout=0 (non-blocking reads), then BulkSlcanBus with
+             timeout=0, as open_can opens it (companion/drivers/can_bus.py: bulk reads).
 The emulator is serviced between ticks, outside the timed region (it is the world, not the
 companion); the loop sleeps to the tick period (--rate, default the companion's 100 Hz).
 Prints p50, p99 and max per tick and the records per tick. Not a test: figures depend on
@@ -27,7 +28,7 @@ import can
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from companion.drivers.can_bus import CanPort  # noqa: E402
+from companion.drivers.can_bus import BulkSlcanBus, CanPort  # noqa: E402
 from companion.drivers.odrive_can import ODriveTracks  # noqa: E402
 from sitl.devices.can_emu import BusBridge, SlcanAdapter  # noqa: E402
 from sitl.devices.odrive_emu import track_axes  # noqa: E402
@@ -61,7 +62,7 @@ def run(port: CanPort, service, axes, ticks: int, period_s: float) -> tuple[list
 def report(name: str, cost: list[float], recs: int) -> None:
     ms = sorted(c * 1e3 for c in cost)
     p99 = ms[min(len(ms) - 1, int(0.99 * len(ms)))]
-    print(f"{name:28s} p50 {statistics.median(ms):6.3f} ms  p99 {p99:6.3f} ms  max {ms[-1]:6.3f} ms  "
+    print(f"{name:31s} p50 {statistics.median(ms):6.3f} ms  p99 {p99:6.3f} ms  max {ms[-1]:6.3f} ms  "
           f"records/tick {recs / len(ms):.2f}")
 
 
@@ -77,11 +78,13 @@ def main() -> None:
     report("virtual", *run(port, bridge.service, axes, a.ticks, period))
     port.close()
     bridge.bus.shutdown()
-    for label, kw in (("slcan (serial timeout 1 ms)", {}), ("slcan (serial timeout 0)", {"timeout": 0.0})):
+    for label, kw in (("python-can slcan, timeout 1 ms", {}), ("python-can slcan, timeout 0", {"timeout": 0.0}),
+                      ("BulkSlcanBus, timeout 0", {"timeout": 0.0, "bulk": True})):
         axes = track_axes(0, 1)
         with PtyPort() as pty:
             adapter = SlcanAdapter(pty, list(axes))
-            bus = can.Bus(interface="slcan", channel=pty.path, bitrate=1_000_000, sleep_after_open=0, **kw)
+            make = BulkSlcanBus if kw.pop("bulk", False) else lambda **k: can.Bus(interface="slcan", **k)
+            bus = make(channel=pty.path, bitrate=1_000_000, sleep_after_open=0, **kw)
             port = CanPort(bus)
             report(label, *run(port, adapter.service, axes, a.ticks, period))
             port.close()

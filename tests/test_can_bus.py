@@ -1,6 +1,7 @@
 """companion/drivers/can_bus.py: specs, and frames shared out to every driver on the bus."""
 
 import select
+import time
 
 import can
 import pytest
@@ -51,8 +52,9 @@ def test_wraps_an_open_bus():
 
 def test_garbage_on_an_slcan_line_is_an_oserror_and_the_next_frame_gets_through():
     """python-can's slcan parser on a pty: a malformed line raises a bare ValueError from it; a
-    non-UTF-8 byte a CanOperationError (its UnicodeDecodeError wrapped), and the line stays in
-    its buffer, in front of every later frame. Lawicel SLCAN: tiiildd..\\r is a standard frame,
+    non-UTF-8 byte a CanOperationError (its UnicodeDecodeError wrapped); python-can's own reader
+    left that line in its buffer, in front of every later frame (open_can's BulkSlcanBus takes
+    a line out before decoding it). Lawicel SLCAN: tiiildd..\\r is a standard frame,
     id iii hex, l data bytes (CAN232/CANUSB ASCII command set)."""
     from sitl.devices.pty_port import PtyPort
     pty = PtyPort()
@@ -68,6 +70,35 @@ def test_garbage_on_an_slcan_line_is_an_oserror_and_the_next_frame_gets_through(
         inbox = port.subscribe(lambda m: True)
         assert port.pump() == 1 and port.stats.errors == 2
         assert (inbox[0].arbitration_id, bytes(inbox[0].data)) == (0x123, b"\x88\x99")
+    finally:
+        port.close()
+        pty.close()
+
+
+def test_bulk_slcan_reads_every_line_behind_an_ack_in_one_pump_and_joins_split_lines():
+    """open_can's SLCAN bus reads what the port holds in one call (BulkSlcanBus): an adapter's
+    ack ('\\r', which python-can's recv returns as no frame), an error bell ('\\a') and the
+    frames behind them, read ahead into its buffer, all reach the subscribers in the same pump;
+    a frame split across two writes is joined; nothing is left pending after the pump."""
+    from companion.drivers.can_bus import BulkSlcanBus
+    from sitl.devices.pty_port import PtyPort
+    pty = PtyPort()
+    bus = BulkSlcanBus(channel=pty.path, bitrate=1_000_000, sleep_after_open=0, timeout=0.0)
+    port = CanPort(bus)
+    try:
+        assert select.select([pty.master], [], [], 1.0)[0]
+        pty.read()  # S8, O
+        inbox = port.subscribe(lambda m: True)
+        pty.write(b"\r\at12328899\r\rt4561AB\rt78")
+        assert select.select([port.fileno()], [], [], 1.0)[0]
+        time.sleep(0.05)  # all of it on the port
+        assert port.pump() == 2 and bus.pending() is False
+        pty.write(b"0111\r")
+        assert select.select([port.fileno()], [], [], 1.0)[0]
+        assert port.pump() == 1
+        got = [(m.arbitration_id, bytes(m.data)) for m in inbox]
+        assert got == [(0x123, b"\x88\x99"), (0x456, b"\xab"), (0x780, b"\x11")]
+        assert port.stats.errors == 0 and bus._buffer == bytearray()
     finally:
         port.close()
         pty.close()

@@ -23,6 +23,9 @@ from dataclasses import dataclass
 from typing import Callable
 
 import can
+import serial
+from can.exceptions import error_check
+from can.interfaces.slcan import slcanBus
 
 MAX_FRAMES_PER_PUMP = 256  # 1 Mbit/s carries ~8,000 frames/s: 80 per 10 ms tick, with margin
 DEFAULT_BITRATE = 1_000_000
@@ -60,10 +63,56 @@ def parse_spec(spec: str) -> tuple[str, dict]:
 def open_can(spec: str, *, clock: Callable[[], float] = time.monotonic) -> "CanPort":
     kind, kw = parse_spec(spec)
     try:
-        bus = can.Bus(interface=kind, **kw)
+        bus = BulkSlcanBus(**kw) if kind == "slcan" else can.Bus(interface=kind, **kw)
     except (can.CanError, ValueError) as e:  # python-can wraps a missing tty or interface
         raise OSError(f"CAN bus {spec!r}: {e}") from e
     return CanPort(bus, clock=clock)
+
+
+class BulkSlcanBus(slcanBus):
+    """python-can's SLCAN bus, reading the serial port in bulk. Its own ``_read`` takes one
+    byte per pyserial read(1), a system call each: 57 a tick for the two ODrives' encoder
+    frames and the adapter's acks, 0.6 ms of the 1.0 ms the tracks cost a 10 ms tick on a
+    pseudo-terminal (measured on this 2-core machine, bench/bench_drivers_can.py). This one
+    reads what is waiting in one call and hands the lines (ended by '\\r', or '\\a' for an
+    error) out one at a time, the same strings as python-can's. A line is taken out of the
+    buffer before it is decoded, so a line that fails to decode is gone and the frames behind
+    it stay (``drops_bad_lines``). Relies on slcanBus's ``_read`` contract (python-can 4.x,
+    pinned in pyproject.toml): the next line, or None when none is complete by the timeout."""
+
+    drops_bad_lines = True
+
+    def _take_line(self) -> str | None:
+        buf = self._buffer
+        ends = [i for i in (buf.find(self._OK), buf.find(self._ERROR)) if i >= 0]
+        if not ends:
+            return None
+        end = min(ends) + 1
+        line = bytes(buf[:end])
+        del buf[:end]
+        return line.decode()
+
+    def _read(self, timeout: float | None) -> str | None:
+        deadline = serial.Timeout(timeout)
+        with error_check("Could not read from serial device"):
+            while True:
+                line = self._take_line()
+                if line is not None:
+                    return line
+                port = self.serialPortOrig
+                n = port.in_waiting
+                if n == 0 and deadline.expired():  # nothing there and no time to wait: no read call
+                    return None
+                chunk = port.read(max(1, n))  # what is there, or wait up to the timeout for a byte
+                if chunk:
+                    self._buffer.extend(chunk)
+                elif deadline.expired():
+                    return None
+
+    def pending(self) -> bool:
+        """A complete line in the buffer, or bytes waiting on the port."""
+        buf = self._buffer
+        return buf.find(self._OK) >= 0 or buf.find(self._ERROR) >= 0 or self.serialPortOrig.in_waiting > 0
 
 
 class CanPort:
@@ -124,7 +173,7 @@ class CanPort:
         can/interfaces/slcan.py _read) and clears it only after decoding it: a line that failed
         to decode would stay in front of every later frame."""
         buf = getattr(self.bus, "_buffer", None)
-        if isinstance(buf, bytearray):
+        if isinstance(buf, bytearray) and not getattr(self.bus, "drops_bad_lines", False):
             buf.clear()
 
     def _serial_waiting(self) -> bool:
@@ -134,6 +183,8 @@ class CanPort:
         mean: read on."""
         ser = getattr(self.bus, "serialPortOrig", None)
         try:
+            if isinstance(self.bus, BulkSlcanBus):  # lines may wait in its buffer, read ahead
+                return self.bus.pending()
             return ser is not None and ser.in_waiting > 0
         except (OSError, ValueError):  # the port is gone: the next recv raises
             return False
