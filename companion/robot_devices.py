@@ -36,6 +36,7 @@ import time
 from typing import Any, Callable
 
 from common.messages import TrackCommand
+from companion import skid
 from companion.device_health import DeviceHealth
 from companion.hw_robot import MissingDriverError, RobotHardware
 from companion.mavlink.param_safety import HEADINGS
@@ -208,6 +209,7 @@ def open_robot(robot: RobotFile, params: Params | None = None, *,
     if p.estimator != "ekf":
         raise ValueError(f"estimator={p.estimator!r}: a robot has no truth; set estimator=ekf")
     check_wall(robot, p)  # on the parameters in effect (--set may have changed the file's)
+    skid.warm()  # the compiled skid turn (0.4-2.3 s) loaded before any device is commanded
     tracks_name, fan_name = robot.by_role("tracks").name, robot.by_role("fan").name
     actuators = list(dict.fromkeys((tracks_name, fan_name)))
     buses = _Buses(robot, p, clock)

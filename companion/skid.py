@@ -158,11 +158,11 @@ def s0_for_lateral_force(f_req: float, a1: float, a2: float, fn1: float, fn2: fl
     s0 = max(min(s0_init, half), -half)
     for _ in range(iters):
         g, dg = -f_req, 0.0
-        if fn1 > 0.0:
+        if not fn1 <= 0.0:  # (not <=: a NaN load makes the sum NaN, as it always did)
             g1, dg1 = _lateral_force_slope(a1, fn1, c1, s0, sg, mu_t, l)
             g += g1
             dg += dg1
-        if fn2 > 0.0:
+        if not fn2 <= 0.0:
             g2, dg2 = _lateral_force_slope(a2, fn2, c2, s0, sg, mu_t, l)
             g += g2
             dg += dg2

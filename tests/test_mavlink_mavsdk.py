@@ -64,6 +64,11 @@ def test_mission_upload_arm_start_progress_to_completion(sdk):
     while time.monotonic() < end and not mis.is_mission_finished():
         time.sleep(0.2)
     assert mis.is_mission_finished()
+    # the last item is reported reached when the robot reaches it; the plan's end (and HOLD)
+    # can follow a few ticks later, and this thread may look in between
+    end = time.monotonic() + 5
+    while time.monotonic() < end and app.mode.name != "HOLD":
+        time.sleep(0.05)
     assert app.mode.name == "HOLD"
     s = app.snapshot()
     assert math.hypot(s.x_m - 1.25, s.y_m - 1.25) < 0.1

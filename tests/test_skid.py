@@ -124,9 +124,10 @@ def _skid_turn_in_python(mdl, psi, v, w, dp, f1, f2, s0, a1, a2, iters, newton):
     (0.3, 0.075, 0.2, 3.0, 5.0, 1, 3), (-2.0, 0.1, -0.4, -4.0, 9.0, 2, 8), (1.5, 0.0, 1.0, -6.0, 6.0, 2, 4),
     (3.0, 0.06, 0.16, 12.0, -2.0, 3, 8)])
 def test_the_compiled_skid_turn_is_the_python_one_to_the_bit(psi, v, w, f1, f2, iters, newton):
-    """turn_balance (one compiled call) gives what the five functions and seal_drag give from
-    Python, to the bit: the seal's lateral drag written inside it is seal_drag's, and numba
-    (no fastmath) does the same IEEE operations. Its plain-Python form too (no numba)."""
+    """turn_balance (one compiled call) gives what the five functions and seal_drag give called
+    one by one from Python, to the bit: the loop and the seal's lateral drag written inside it
+    are RobotModel's. (Those five are compiled too; compiled against plain Python is the
+    subprocess test below.)"""
     from companion import skid
     from companion.model import RobotModel
     from companion.params import Params
@@ -141,3 +142,49 @@ def test_the_compiled_skid_turn_is_the_python_one_to_the_bit(psi, v, w, f1, f2, 
             mdl.G * mdl.cos_g * math.cos(psi) + mdl.m * v * w, v, mdl.seal_force(1500.0), mdl.mu_delta_t,
             mdl.seal_radius * w, iters, newton)
     assert getattr(skid.turn_balance, "py_func", skid.turn_balance)(*args) == want
+
+
+def test_a_nan_load_makes_the_turn_nan_not_a_stale_shift():
+    """A NaN pressure or heading (both loads NaN) gives NaN throughout, as the loop in Python
+    did, not the clamped warm start as if the tracks carried nothing."""
+    from companion.model import RobotModel
+    from companion.params import Params
+    assert math.isnan(s0_for_lateral_force(1.0, 0.0, 0.0, math.nan, 60.0, 0.2, MU_T, L, 0.0, 4))
+    out = RobotModel(Params()).skid_turn(0.3, 0.07, 0.2, math.nan, 3.0, 5.0, 0.01, 0.0, 0.0, 1, 3)
+    assert all(math.isnan(x) for x in out)
+
+
+SKID_CASES = [(psi, v, w, f1, f2, s0, it, nt) for psi in (-2.5, -0.4, 0.3, 1.5, 3.0) for v in (0.0, 0.06, 0.1)
+              for w in (-0.4, 0.2, 1.0) for f1, f2 in ((3.0, 5.0), (-4.0, 9.0), (12.0, -2.0))
+              for s0, it, nt in ((None, 2, 8), (0.01, 1, 3))]
+
+
+def skid_digest() -> list:
+    """skid_turn over SKID_CASES, as the hex of each float (exact)."""
+    from companion.model import RobotModel
+    from companion.params import Params
+    mdl = RobotModel(Params())
+    return [[x.hex() for x in mdl.skid_turn(psi, v, w, 1500.0, f1, f2, s0, 0.0, 0.0, it, nt)]
+            for psi, v, w, f1, f2, s0, it, nt in SKID_CASES]
+
+
+@pytest.mark.process
+def test_without_numba_the_skid_turn_gives_the_same_numbers():
+    """numba is an extra (common/jit.py): a robot installed without it runs companion/skid.py
+    as plain Python, which must give the compiled kernels' numbers to the bit."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from common.jit import HAVE_NUMBA
+    if not HAVE_NUMBA:
+        pytest.skip("compares the compiled kernels with their Python forms")
+    root = Path(__file__).resolve().parents[1]
+    code = ("import json, sys; sys.modules['numba'] = None; "
+            f"sys.path[:0] = [{str(root)!r}, {str(root / 'tests')!r}]; "
+            "import common.jit as j; assert not j.HAVE_NUMBA; "
+            "import test_skid as t; print(json.dumps(t.skid_digest()))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=root)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout.strip().splitlines()[-1]) == skid_digest()

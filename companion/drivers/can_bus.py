@@ -51,9 +51,9 @@ def parse_spec(spec: str) -> tuple[str, dict]:
         if not rate.isdigit() or int(rate) not in (10_000, 20_000, 50_000, 100_000, 125_000, 250_000,
                                                    500_000, 750_000, 800_000, 1_000_000):
             raise ValueError(f"CAN bus {spec!r}: bitrate {rate!r} is not one an SLCAN adapter sets (S0-S8)")
-        # timeout 0: python-can reads the serial port byte by byte and otherwise waits out its
-        # 1 ms default at the end of every read (measured: 1.8 ms against 0.6 ms p50 per tick,
-        # bench/bench_drivers_can.py)
+        # timeout 0: python-can's slcan otherwise waits out its 1 ms default at the end of every
+        # read (measured: 1.8 ms against 0.6 ms p50 per tick, bench/bench_drivers_can.py); the
+        # byte-by-byte reads are BulkSlcanBus's to avoid
         return "slcan", {"channel": path, "bitrate": int(rate), "timeout": 0.0}
     if kind in ("socketcan", "virtual"):
         return kind, {"channel": rest}
