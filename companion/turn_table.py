@@ -88,7 +88,7 @@ def turn_table(raw: list[float], smooth_deg: int, v: float, w: float) -> list[fl
         jac = sparse.csc_matrix((np.concatenate((1.0 - k * ds * rate, -off, off)),
                                  (np.concatenate((idx, idx, idx)), np.concatenate((idx, up, down)))),
                                 shape=(n, n))
-        delta = splinalg.spsolve(jac, np.arctan(x) * -1.0 - tab)
+        delta = splinalg.spsolve(jac, -np.arctan(x) - tab)
         tab = tab + delta
         if float(np.max(np.abs(delta))) < TOL_RAD:
             return _closed(circular_mean(tab, h))

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from common.jit import HAVE_NUMBA
 from common.messages import (EncoderMeasurement, Health, ImuMeasurement, PressureMeasurement,
                                 StateEstimate, UwbMeasurement)
 from estimator import blas
@@ -31,7 +32,6 @@ from estimator.aid_sources.pressure import PressureGauge
 from estimator.aid_sources.uwb import UwbAiding, h_uwb_vel, jacobian_uwb_vel  # noqa: F401
 from estimator.filter import UnicycleEKF
 from estimator.horizon import DelayBuffer
-from common.jit import HAVE_NUMBA
 from estimator.monitors import GyroCheck, GyroFailCheck, OdometryCheck, health
 from estimator.output import carry_kernel, output_covariance, record_row
 from estimator.params import resolve

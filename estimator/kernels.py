@@ -29,8 +29,8 @@ import math
 import numpy as np
 
 from common.angles import wrap_pi
-from estimator.blas import LIBRARY
 from common.jit import HAVE_NUMBA, njit
+from estimator.blas import LIBRARY
 
 _JIT = {"cache": True}  # no fastmath: bit-identical to the numpy forms
 _TWO_PI = 2.0 * math.pi

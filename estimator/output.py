@@ -20,10 +20,10 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from common.jit import HAVE_NUMBA, njit
 from common.messages import EncoderMeasurement, ImuMeasurement
 from estimator import blas
 from estimator.aid_sources.encoders import EncoderAiding
-from common.jit import HAVE_NUMBA, njit
 from estimator.process import (IB, IPSI, IS, IV, IVY, IW, IX, IY, IYB, NX, SS_OFF, advance_pose, noise_constants,
                                output_jacobian, output_jacobian_kernel, predict_state, process_noise, slow_noise)
 from estimator.sideslip import SideslipModel, vy_of

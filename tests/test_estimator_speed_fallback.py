@@ -6,17 +6,14 @@ imported and here, compared to the bit."""
 
 import hashlib
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
 from common.jit import HAVE_NUMBA
+from no_numba import call_without_numba
 from sitl.sensors import Fault
 from test_ekf import simulate
 
-ROOT = Path(__file__).resolve().parents[1]
 RUNS = (("circle", (Fault("gyro_bias_step", 2.0, value=10.0),), {}),
         ("line", (Fault("uwb_outlier_burst", 1.0, 4.0, value=0.5),), {"ekf_delay_s": 0.05}))
 
@@ -37,13 +34,7 @@ def digests() -> list[list]:
 @pytest.mark.process
 @pytest.mark.skipif(not HAVE_NUMBA, reason="compares the jitted kernels with their Python forms")
 def test_without_numba_the_same_numbers():
-    code = ("import json, sys; sys.modules['numba'] = None; "
-            f"sys.path[:0] = [{str(ROOT)!r}, {str(ROOT / 'tests')!r}]; "
-            "import common.jit as j; assert not j.HAVE_NUMBA; "
-            "import test_estimator_speed_fallback as t; print(json.dumps(t.digests()))")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=ROOT)
-    assert done.returncode == 0, done.stderr
-    plain = json.loads(done.stdout.strip().splitlines()[-1])
+    plain = call_without_numba("test_estimator_speed_fallback", "digests")
     jitted = digests()
     assert plain == json.loads(json.dumps(jitted))
     stats = [s for _, s in jitted]

@@ -172,19 +172,8 @@ def skid_digest() -> list:
 def test_without_numba_the_skid_turn_gives_the_same_numbers():
     """numba is an extra (common/jit.py): a robot installed without it runs companion/skid.py
     as plain Python, which must give the compiled kernels' numbers to the bit."""
-    import json
-    import subprocess
-    import sys
-    from pathlib import Path
-
     from common.jit import HAVE_NUMBA
+    from no_numba import call_without_numba
     if not HAVE_NUMBA:
         pytest.skip("compares the compiled kernels with their Python forms")
-    root = Path(__file__).resolve().parents[1]
-    code = ("import json, sys; sys.modules['numba'] = None; "
-            f"sys.path[:0] = [{str(root)!r}, {str(root / 'tests')!r}]; "
-            "import common.jit as j; assert not j.HAVE_NUMBA; "
-            "import test_skid as t; print(json.dumps(t.skid_digest()))")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=root)
-    assert done.returncode == 0, done.stderr
-    assert json.loads(done.stdout.strip().splitlines()[-1]) == skid_digest()
+    assert call_without_numba("test_skid", "skid_digest") == skid_digest()

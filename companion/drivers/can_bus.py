@@ -82,14 +82,17 @@ class BulkSlcanBus(slcanBus):
 
     drops_bad_lines = True
 
+    def _line_end(self) -> int:
+        """Index of the first line's terminator in the buffer, or -1."""
+        ends = [i for i in (self._buffer.find(self._OK), self._buffer.find(self._ERROR)) if i >= 0]
+        return min(ends) if ends else -1
+
     def _take_line(self) -> str | None:
-        buf = self._buffer
-        ends = [i for i in (buf.find(self._OK), buf.find(self._ERROR)) if i >= 0]
-        if not ends:
+        end = self._line_end() + 1
+        if end == 0:
             return None
-        end = min(ends) + 1
-        line = bytes(buf[:end])
-        del buf[:end]
+        line = bytes(self._buffer[:end])
+        del self._buffer[:end]
         return line.decode()
 
     def _read(self, timeout: float | None) -> str | None:
@@ -111,8 +114,7 @@ class BulkSlcanBus(slcanBus):
 
     def pending(self) -> bool:
         """A complete line in the buffer, or bytes waiting on the port."""
-        buf = self._buffer
-        return buf.find(self._OK) >= 0 or buf.find(self._ERROR) >= 0 or self.serialPortOrig.in_waiting > 0
+        return self._line_end() >= 0 or self.serialPortOrig.in_waiting > 0
 
 
 class CanPort:
@@ -183,8 +185,9 @@ class CanPort:
         mean: read on."""
         ser = getattr(self.bus, "serialPortOrig", None)
         try:
-            if isinstance(self.bus, BulkSlcanBus):  # lines may wait in its buffer, read ahead
-                return self.bus.pending()
+            pending = getattr(self.bus, "pending", None)  # BulkSlcanBus: lines may wait in its buffer too
+            if pending is not None:
+                return pending()
             return ser is not None and ser.in_waiting > 0
         except (OSError, ValueError):  # the port is gone: the next recv raises
             return False
