@@ -2,6 +2,7 @@
 
 import select
 import time
+import types
 
 import can
 import pytest
@@ -21,6 +22,20 @@ def test_specs():
 def test_missing_adapter_is_oserror(tmp_path):
     with pytest.raises(OSError):
         open_can(f"slcan:{tmp_path}/no-such-tty")
+
+
+def test_python_cans_config_environment_does_not_reach_the_robots_bus(monkeypatch):
+    """The spec is the whole configuration: python-can's CAN_CONFIG (and its config files),
+    which can.Bus merges in, would make a bus hand the drivers their own frames back."""
+    monkeypatch.setenv("CAN_CONFIG", '{"receive_own_messages": true}')
+    port = open_can("virtual:test_can_bus_env")
+    try:
+        inbox = port.subscribe(lambda m: True)
+        port.send(can.Message(arbitration_id=0x12, data=b"\x01", is_extended_id=False))
+        time.sleep(0.01)
+        assert port.pump() == 0 and not inbox
+    finally:
+        port.close()
 
 
 def test_pump_shares_frames_by_predicate():
@@ -99,6 +114,46 @@ def test_bulk_slcan_reads_every_line_behind_an_ack_in_one_pump_and_joins_split_l
         got = [(m.arbitration_id, bytes(m.data)) for m in inbox]
         assert got == [(0x123, b"\x88\x99"), (0x456, b"\xab"), (0x780, b"\x11")]
         assert port.stats.errors == 0 and bus._buffer == bytearray()
+    finally:
+        port.close()
+        pty.close()
+
+
+def test_frames_read_ahead_past_a_pumps_cap_are_buffered_and_the_odrive_driver_does_not_wait_on_them(monkeypatch):
+    """BulkSlcanBus reads what the port holds in one call; a pump stops at
+    MAX_FRAMES_PER_PUMP, so lines can be left in the bus's buffer with nothing on the
+    descriptor: select() would not wake for them. CanPort.buffered() says so, the next pump
+    hands them out, and ODriveTracks' wait for frames returns at once instead of selecting."""
+    from companion.drivers.can_bus import MAX_FRAMES_PER_PUMP, BulkSlcanBus
+    from companion.drivers.odrive_can import ODriveTracks
+    from companion.drivers import odrive_can
+    from sitl.devices.pty_port import PtyPort
+    pty = PtyPort()
+    bus = BulkSlcanBus(channel=pty.path, bitrate=1_000_000, sleep_after_open=0, timeout=0.0)
+    port = CanPort(bus)
+    n = MAX_FRAMES_PER_PUMP + 44
+    try:
+        assert select.select([pty.master], [], [], 1.0)[0]
+        pty.read()  # S8, O
+        inbox = port.subscribe(lambda m: True, maxlen=2 * n)
+        assert not port.buffered()
+        lines = b"".join(b"t%03X1%02X\r" % (0x100 + i, i % 256) for i in range(n))
+        pty.write(lines)
+        deadline = time.monotonic() + 2.0
+        while bus.serialPortOrig.in_waiting < len(lines) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert port.pump() == MAX_FRAMES_PER_PUMP
+        assert port.buffered() and bus.serialPortOrig.in_waiting == 0
+        assert select.select([port.fileno()], [], [], 0.05)[0] == []  # the descriptor shows nothing
+
+        def no_select(*a):
+            raise AssertionError("waited on the descriptor with frames buffered")
+        drv = ODriveTracks(port, 0, 1)
+        with monkeypatch.context() as mp:  # the driver's own select only (pyserial writes use it too)
+            mp.setattr(odrive_can, "select", types.SimpleNamespace(select=no_select))
+            drv._wait(0.005)
+        assert port.pump() == n - MAX_FRAMES_PER_PUMP and not port.buffered()
+        assert [m.arbitration_id for m in inbox] == [0x100 + i for i in range(n)]
     finally:
         port.close()
         pty.close()

@@ -4,6 +4,10 @@
     slcan:/dev/ttyACM0[@1000000]   a USB-serial SLCAN (Lawicel) adapter, e.g. a CANable; bitrate in bit/s
     socketcan:can0                 a Linux SocketCAN interface (ip link set can0 up type can bitrate 1000000)
     virtual:NAME                   python-can's in-process bus (tests)
+The spec is the bus's whole configuration: the interface classes are built directly, not
+through can.Bus, which would merge python-can's config files (~/.canrc, ~/can.conf) and
+environment (CAN_INTERFACE, CAN_BITRATE, CAN_CONFIG) into the robot's bus: CAN_CONFIG
+'{"receive_own_messages": true}' alone would hand the drivers their own set-points back.
 
 Why a wrapper: every driver on the bus needs its own frames, and can.BusABC.recv() hands each
 frame to one caller only, so two drivers each calling recv() would steal each other's frames.
@@ -63,10 +67,21 @@ def parse_spec(spec: str) -> tuple[str, dict]:
 def open_can(spec: str, *, clock: Callable[[], float] = time.monotonic) -> "CanPort":
     kind, kw = parse_spec(spec)
     try:
-        bus = BulkSlcanBus(**kw) if kind == "slcan" else can.Bus(interface=kind, **kw)
-    except (can.CanError, ValueError) as e:  # python-can wraps a missing tty or interface
+        bus = _bus_class(kind)(**kw)
+    except (can.CanError, ValueError, OSError) as e:  # a missing tty or interface, no AF_CAN
         raise OSError(f"CAN bus {spec!r}: {e}") from e
     return CanPort(bus, clock=clock)
+
+
+def _bus_class(kind: str) -> type[can.BusABC]:
+    """The python-can class of a parsed spec's kind (imported here: SocketCAN is Linux's)."""
+    if kind == "slcan":
+        return BulkSlcanBus
+    if kind == "socketcan":
+        from can.interfaces.socketcan import SocketcanBus
+        return SocketcanBus
+    from can.interfaces.virtual import VirtualBus
+    return VirtualBus
 
 
 class BulkSlcanBus(slcanBus):
@@ -112,9 +127,14 @@ class BulkSlcanBus(slcanBus):
                 elif deadline.expired():
                     return None
 
+    def buffered(self) -> bool:
+        """A complete line already read off the port (a select() on the port does not see it:
+        a pump that stopped at its cap leaves lines here)."""
+        return self._line_end() >= 0
+
     def pending(self) -> bool:
         """A complete line in the buffer, or bytes waiting on the port."""
-        return self._line_end() >= 0 or self.serialPortOrig.in_waiting > 0
+        return self.buffered() or self.serialPortOrig.in_waiting > 0
 
 
 class CanPort:
@@ -192,7 +212,14 @@ class CanPort:
         except (OSError, ValueError):  # the port is gone: the next recv raises
             return False
 
+    def buffered(self) -> bool:
+        """Frames read off the device into the bus's own buffer, not yet pumped (BulkSlcanBus):
+        readable now although a select() on ``fileno()`` does not say so."""
+        buffered = getattr(self.bus, "buffered", None)
+        return bool(buffered is not None and buffered())
+
     def fileno(self) -> int:
+        """The device's descriptor for select(); see ``buffered`` for what it cannot show."""
         try:
             return self.bus.fileno()
         except NotImplementedError:

@@ -274,6 +274,8 @@ class ODriveTracks:
         """Nothing to release: the port is shared and its opener closes it."""
 
     def _wait(self, dt_s: float) -> None:
+        if self.port.buffered():  # frames read ahead past a pump's cap: no wait for the descriptor
+            return
         fd = self.port.fileno()
         if fd >= 0:
             select.select([fd], [], [], dt_s)
