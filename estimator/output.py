@@ -27,6 +27,9 @@ from estimator.aid_sources.encoders import EncoderAiding
 from estimator.process import (IB, IPSI, IS, IV, IVY, IW, IX, IY, IYB, NX, SS_OFF, advance_pose, noise_constants,
                                output_jacobian, output_jacobian_kernel, predict_state, process_noise, slow_noise)
 from estimator.sideslip import SideslipModel, vy_of
+# numba's disk cache (cache=True) is checked against this file only, not the functions it
+# inlines from others: a change to estimator/sideslip.py's vy_of or grad_of (the given s0,
+# 2026-12-17) must come with a change here, or a checkout keeps running the old kernels.
 
 _F64 = np.dtype(np.float64)
 

@@ -49,6 +49,9 @@ import numpy as np
 
 from common.jit import HAVE_NUMBA, njit
 from estimator.sideslip import SideslipModel, grad_of, vy_of
+# numba's disk cache (cache=True) is checked against this file only, not the functions it
+# inlines from others: a change to estimator/sideslip.py's vy_of or grad_of (the given s0,
+# 2026-12-17) must come with a change here, or a checkout keeps running the old kernels.
 
 NX = 9
 IX, IY, IPSI, IV, IW, IB, IVY, IS, IYB = range(NX)

@@ -169,6 +169,35 @@ def test_predicted_state_is_the_documented_model(dt):
             assert np.array_equal(F, jacobian_f(x, dt, 5.0, 3.0, model, 40.0))
 
 
+def test_a_given_s0_replaces_the_balance_until_taken_back():
+    """SideslipModel.give_s0: vy = s0 w with d vy / d w = s0, clamped to l / 2, kept when a
+    pressure sample repacks the model; None (or NaN) gives the balance back as it was. The
+    filter's process model (compiled where numba is) and its Jacobian follow it."""
+    p = Params()
+    ss = SideslipModel(p, 0.88)
+    ss.set_pressure(3000.0)
+    balance = ss.k
+    ss.give_s0(0.02)
+    assert ss.vy(0.7, 0.1, 0.25) == 0.02 * 0.25 and ss.grad(0.7, 0.1, 0.25) == (0.0, 0.0, 0.02)
+    ss.set_pressure(2500.0)
+    assert ss.vy(0.7, 0.1, -0.3) == 0.02 * -0.3
+    ss.give_s0(10.0)
+    assert ss.vy(0.0, 0.1, 0.2) == 0.5 * p.l * 0.2
+    ss.give_s0(float("nan"))
+    ss.set_pressure(3000.0)
+    assert ss.k == balance
+    ss.give_s0(-0.015)
+    rng = np.random.default_rng(11)
+    for dt in (0.001, 0.01, 0.1):
+        for _ in range(10):
+            x = rng.normal(size=NX) * np.array([1, 1, 3, 0.2, 0.5, 0.01, 0.05, 0.05, 0.03])
+            xf, F = predict_state(x, dt, 5.0, 3.0, ss, 40.0)
+            assert np.array_equal(xf, model_as_written(x, dt, 5.0, 3.0, ss, 40.0))
+            assert np.allclose(F, numjac(lambda z: f_state(z, dt, 5.0, 3.0, ss, 40.0), x, 1e-7), atol=1e-6)
+    ss.give_s0(None)
+    assert ss.s0_given is None
+
+
 def test_encoder_update_learns_the_slip():
     """Tracks slipping 8% more than the prior says: the slip state takes it up and the
     speed estimate is the ground speed, not the track speed."""
