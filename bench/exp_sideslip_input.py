@@ -16,11 +16,12 @@ each is flown as that command flies it, with the estimator's sideslip model
   flct-learnt  that times a scale fitted by least squares with a 10 s memory of the EKF's
                whole lateral speed (model + vy state) on the FLCT's unscaled s0 psi_dot,
                while that is at least 3 mm/s and the robot within 3 cm of the path; frozen
-               after 1,000 such samples (10 s), when --cut acts
+               after 1,000 such samples (10 s)
 
 --blend undoes the hand-over at every pressure sample the EKF fuses (the balance then acts
 until the next tick's hand-over: every other tick, part of it), as the first patch of this
-experiment did by mistake; it measured better than the hand-over kept (docs/design.md).
+experiment did by mistake; with the oracle scale it measured better than the hand-over
+kept, with the learnt one worse (docs/design.md).
 --cut cuts the EKF's vy-state noise (ekf_vy_s0_sigma_m 3 mm, ekf_vy_sigma_mps 0.5 mm/s): from
 the start, or for flct-learnt once its scale is frozen. The hand-over reaches into the
 controller's and the estimator's state (private attributes): an experiment, not the
